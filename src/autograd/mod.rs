@@ -1,0 +1,19 @@
+//! A small reverse-mode autograd over the engine's ops.
+//!
+//! Each differentiable op is a struct implementing [`Backward`] with the state
+//! its derivative needs; [`Var::backward`] walks the graph in reverse
+//! topological order, sums gradients of values used more than once, frees
+//! intermediate gradients once consumed and keeps those of parameters.
+
+mod backward;
+mod conv;
+mod elementwise;
+mod linear;
+mod norm;
+mod reduce;
+mod resize;
+mod shape;
+mod var;
+
+pub use norm::BatchNormState;
+pub use var::{grad_enabled, no_grad, Backward, Var};

@@ -1,0 +1,39 @@
+//! The engine's error type: every failure names the op, the shapes or the file involved.
+
+/// Errors of the GPU runtime, tensors, ops and autograd.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error(
+        "no usable GPU adapter: {0}\n\
+         rope-gpu needs a Vulkan device. Install your GPU's Vulkan driver, or on a CPU-only \
+         machine the Mesa lavapipe driver (Debian/Ubuntu: `apt-get install mesa-vulkan-drivers`)."
+    )]
+    NoAdapter(String),
+    #[error("GPU device request failed on adapter '{adapter}': {reason}")]
+    Device { adapter: String, reason: String },
+    #[error("{op}: {msg}")]
+    Shape { op: &'static str, msg: String },
+    #[error("{op}: tensor of {bytes} bytes exceeds the adapter's storage binding limit of {limit} bytes")]
+    TooLarge {
+        op: &'static str,
+        bytes: u64,
+        limit: u64,
+    },
+    #[error("shader {shader}: {msg}")]
+    Shader { shader: &'static str, msg: String },
+    #[error("GPU readback failed: {0}")]
+    Readback(String),
+    #[error("autograd: {0}")]
+    Autograd(String),
+}
+
+/// Result alias of the engine.
+pub type Result<T> = std::result::Result<T, Error>;
+
+/// Shape error helper: `shape_err("conv2d", format!(...))`.
+pub(crate) fn shape_err<T>(op: &'static str, msg: impl Into<String>) -> Result<T> {
+    Err(Error::Shape {
+        op,
+        msg: msg.into(),
+    })
+}

@@ -1,0 +1,179 @@
+//! 2-D batch normalisation (torch semantics: biased variance to normalise,
+//! unbiased variance into the running statistic, momentum 0.1 by default).
+
+use crate::error::{shape_err, Result};
+use crate::ops::channels::concat;
+use crate::ops::elementwise::{inv_sqrt, mul};
+use crate::ops::reduce::{channel_sum, Term};
+use crate::ops::{dim, launch, per_element};
+use crate::shaders;
+use crate::tensor::{DType, Tensor};
+
+#[repr(C)]
+#[derive(Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
+struct Params {
+    count: u32,
+    channels: u32,
+    inner: u32,
+    train: u32,
+    eps: f32,
+    momentum: f32,
+    per_channel: f32,
+    correction: f32,
+}
+
+/// The statistics a normalisation used, kept for its backward pass.
+#[derive(Clone)]
+pub struct Stats {
+    pub mean: Tensor,
+    /// Biased variance (batch) or the running variance (evaluation).
+    pub variance: Tensor,
+    pub train: bool,
+    pub eps: f32,
+}
+
+fn params(op: &'static str, x: &Tensor, gamma: &Tensor, stats: &Stats) -> Result<Params> {
+    x.expect_dtype(op, DType::F32)?;
+    let [n, c, h, w] = x.dims4(op)?;
+    for t in [gamma, &stats.mean, &stats.variance] {
+        if t.shape() != [c] {
+            return shape_err(
+                op,
+                format!(
+                    "per-channel tensor {:?} for input {:?}",
+                    t.shape(),
+                    x.shape()
+                ),
+            );
+        }
+    }
+    Ok(Params {
+        count: dim(op, x.numel())?,
+        channels: dim(op, c)?,
+        inner: dim(op, h * w)?,
+        train: stats.train as u32,
+        eps: stats.eps,
+        per_channel: (n * h * w) as f32,
+        ..Params::default()
+    })
+}
+
+/// Batch statistics of x: mean and biased variance per channel.
+pub fn batch_stats(x: &Tensor, eps: f32) -> Result<Stats> {
+    let [n, _, h, w] = x.dims4("batch_norm")?;
+    let inv = 1.0 / (n * h * w) as f32;
+    let mean = channel_sum(x, Term::Value, inv)?;
+    let variance = channel_sum(x, Term::SquaredDeviation(&mean), inv)?;
+    Ok(Stats {
+        mean,
+        variance,
+        train: true,
+        eps,
+    })
+}
+
+/// (x - mean) / sqrt(var + eps) * gamma + beta with the given statistics.
+pub fn normalize(x: &Tensor, gamma: &Tensor, beta: &Tensor, stats: &Stats) -> Result<Tensor> {
+    let op = "batch_norm";
+    let p = params(op, x, gamma, stats)?;
+    if beta.shape() != gamma.shape() {
+        return shape_err(
+            op,
+            format!("beta {:?} vs gamma {:?}", beta.shape(), gamma.shape()),
+        );
+    }
+    let out = Tensor::empty(x.gpu(), op, x.shape(), DType::F32)?;
+    let t = [x, &stats.mean, &stats.variance, gamma, beta, &out];
+    launch(
+        x.gpu(),
+        &shaders::BATCH_NORM,
+        "normalize",
+        &p,
+        &t,
+        per_element(x.gpu(), x.numel())?,
+    )?;
+    Ok(out)
+}
+
+/// Moves the running statistics towards the batch ones, in place.
+pub fn update_running(
+    running_mean: &Tensor,
+    running_var: &Tensor,
+    stats: &Stats,
+    per_channel: usize,
+    momentum: f32,
+) -> Result<()> {
+    let op = "batch_norm";
+    let c = stats.mean.numel();
+    let n = per_channel as f32;
+    for (running, stat, correction) in [
+        (running_mean, &stats.mean, 1.0),
+        (running_var, &stats.variance, n / (n - 1.0).max(1.0)),
+    ] {
+        if running.shape() != [c] {
+            return shape_err(
+                op,
+                format!("running statistic {:?} for {c} channels", running.shape()),
+            );
+        }
+        let p = Params {
+            channels: dim(op, c)?,
+            momentum,
+            correction,
+            ..Params::default()
+        };
+        let t = [stat, stat, stat, stat, stat, running];
+        launch(
+            running.gpu(),
+            &shaders::BATCH_NORM,
+            "update_running",
+            &p,
+            &t,
+            per_element(running.gpu(), c)?,
+        )?;
+    }
+    Ok(())
+}
+
+/// Gradients of `normalize` for (x, gamma, beta).
+pub fn normalize_backward(
+    grad: &Tensor,
+    x: &Tensor,
+    gamma: &Tensor,
+    stats: &Stats,
+) -> Result<(Tensor, Tensor, Tensor)> {
+    let op = "batch_norm_backward";
+    let p = params(op, x, gamma, stats)?;
+    if grad.shape() != x.shape() {
+        return shape_err(
+            op,
+            format!("gradient {:?} for input {:?}", grad.shape(), x.shape()),
+        );
+    }
+    let grad_beta = channel_sum(grad, Term::Value, 1.0)?;
+    let centered = channel_sum(grad, Term::CenteredProduct(x, &stats.mean), 1.0)?;
+    let c = gamma.numel();
+    let sums = concat(&[&grad_beta.reshape(&[1, c])?, &centered.reshape(&[1, c])?])?;
+    let grad_x = Tensor::empty(x.gpu(), op, x.shape(), DType::F32)?;
+    let t = [
+        x,
+        &stats.mean,
+        &stats.variance,
+        gamma,
+        gamma,
+        &grad_x,
+        grad,
+        &sums,
+    ];
+    launch(
+        x.gpu(),
+        &shaders::BATCH_NORM,
+        "normalize_backward",
+        &p,
+        &t,
+        per_element(x.gpu(), x.numel())?,
+    )?;
+    // d gamma = sum g * xhat = inv_std * sum g * (x - mean)
+    let grad_gamma = mul(&centered, &inv_sqrt(&stats.variance, stats.eps)?)?;
+    Ok((grad_x, grad_gamma, grad_beta))
+}

@@ -1,0 +1,165 @@
+//! Element-wise ops: add / mul (same shape or one value per channel of NCHW),
+//! scalar scale-and-shift, relu and its gradient, in-place accumulation.
+
+use crate::error::{shape_err, Result};
+use crate::ops::{dim, launch, per_element};
+use crate::shaders;
+use crate::tensor::{DType, Tensor};
+
+#[repr(C)]
+#[derive(Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
+struct Params {
+    count: u32,
+    broadcast: u32,
+    channels: u32,
+    inner: u32,
+    alpha: f32,
+    beta: f32,
+}
+
+/// How `b` lines up with `a`.
+fn broadcast_params(op: &'static str, a: &Tensor, b: &Tensor) -> Result<Params> {
+    a.expect_dtype(op, DType::F32)?;
+    b.expect_dtype(op, DType::F32)?;
+    let count = dim(op, a.numel())?;
+    if a.shape() == b.shape() {
+        return Ok(Params {
+            count,
+            ..Params::default()
+        });
+    }
+    match (a.shape(), b.shape()) {
+        (&[_, c, ..], &[bc]) if bc == c => Ok(Params {
+            count,
+            broadcast: 1,
+            channels: dim(op, c)?,
+            inner: dim(op, a.shape()[2..].iter().product())?,
+            ..Params::default()
+        }),
+        _ => shape_err(
+            op,
+            format!(
+                "cannot combine {:?} with {:?} (same shape or one value per channel)",
+                a.shape(),
+                b.shape()
+            ),
+        ),
+    }
+}
+
+fn binary(entry: &'static str, a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    let params = broadcast_params(entry, a, b)?;
+    let out = Tensor::empty(a.gpu(), entry, a.shape(), DType::F32)?;
+    launch(
+        a.gpu(),
+        &shaders::ELEMENTWISE,
+        entry,
+        &params,
+        &[a, b, &out],
+        per_element(a.gpu(), a.numel())?,
+    )?;
+    Ok(out)
+}
+
+/// a + b, b of a's shape or [C] for an [N, C, ...] a.
+pub fn add(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    binary("add", a, b)
+}
+
+/// a * b, b of a's shape or [C] for an [N, C, ...] a.
+pub fn mul(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    binary("mul", a, b)
+}
+
+fn unary(entry: &'static str, a: &Tensor, alpha: f32, beta: f32) -> Result<Tensor> {
+    a.expect_dtype(entry, DType::F32)?;
+    let params = Params {
+        count: dim(entry, a.numel())?,
+        alpha,
+        beta,
+        ..Params::default()
+    };
+    let out = Tensor::empty(a.gpu(), entry, a.shape(), DType::F32)?;
+    launch(
+        a.gpu(),
+        &shaders::ELEMENTWISE,
+        entry,
+        &params,
+        &[a, a, &out],
+        per_element(a.gpu(), a.numel())?,
+    )?;
+    Ok(out)
+}
+
+/// alpha * a + beta.
+pub fn scale_shift(a: &Tensor, alpha: f32, beta: f32) -> Result<Tensor> {
+    unary("scale_shift", a, alpha, beta)
+}
+
+/// max(a, 0).
+pub fn relu(a: &Tensor) -> Result<Tensor> {
+    unary("relu", a, 0.0, 0.0)
+}
+
+/// Gradient of relu from its output and the output gradient.
+pub fn relu_backward(out: &Tensor, grad: &Tensor) -> Result<Tensor> {
+    if out.shape() != grad.shape() {
+        return shape_err(
+            "relu_backward",
+            format!("{:?} vs {:?}", out.shape(), grad.shape()),
+        );
+    }
+    binary("relu_backward", out, grad)
+}
+
+/// dst += alpha * src, in place.
+pub fn accumulate(dst: &Tensor, src: &Tensor, alpha: f32) -> Result<()> {
+    let op = "accumulate";
+    if dst.shape() != src.shape() {
+        return shape_err(op, format!("{:?} += {:?}", dst.shape(), src.shape()));
+    }
+    let params = Params {
+        count: dim(op, dst.numel())?,
+        alpha,
+        ..Params::default()
+    };
+    launch(
+        dst.gpu(),
+        &shaders::ELEMENTWISE,
+        op,
+        &params,
+        &[src, src, dst],
+        per_element(dst.gpu(), dst.numel())?,
+    )
+}
+
+/// 1 / sqrt(a + shift).
+pub fn inv_sqrt(a: &Tensor, shift: f32) -> Result<Tensor> {
+    unary("inv_sqrt", a, 1.0, shift)
+}
+
+/// A tensor of `shape` filled with alpha * scalar[0], scalar a one-element tensor.
+pub fn spread(scalar: &Tensor, shape: &[usize], alpha: f32) -> Result<Tensor> {
+    let op = "spread";
+    if scalar.numel() != 1 {
+        return shape_err(
+            op,
+            format!("expected one element, got {:?}", scalar.shape()),
+        );
+    }
+    let out = Tensor::empty(scalar.gpu(), op, shape, DType::F32)?;
+    let params = Params {
+        count: dim(op, out.numel())?,
+        alpha,
+        ..Params::default()
+    };
+    launch(
+        scalar.gpu(),
+        &shaders::ELEMENTWISE,
+        op,
+        &params,
+        &[scalar, scalar, &out],
+        per_element(scalar.gpu(), out.numel())?,
+    )?;
+    Ok(out)
+}

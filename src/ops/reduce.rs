@@ -1,0 +1,120 @@
+//! Reductions: per-channel sums (bias gradients, batch-norm statistics) and
+//! whole-tensor sum / mean, all in a fixed order so results are deterministic.
+
+use crate::error::{shape_err, Result};
+use crate::ops::{dim, launch};
+use crate::shaders;
+use crate::tensor::{DType, Tensor};
+
+#[repr(C)]
+#[derive(Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
+struct Params {
+    outer: u32,
+    channels: u32,
+    inner: u32,
+    mode: u32,
+    scale: f32,
+    count: u32,
+}
+
+/// What is summed per channel.
+pub enum Term<'a> {
+    Value,
+    /// (x - mean[c])^2
+    SquaredDeviation(&'a Tensor),
+    /// x * y
+    Product(&'a Tensor),
+    /// x * (y - mean[c])
+    CenteredProduct(&'a Tensor, &'a Tensor),
+}
+
+/// [outer, channels, inner] view of an [N, C, ...] tensor (a 2-D [M, C] has inner 1).
+fn channel_view(op: &'static str, x: &Tensor) -> Result<[usize; 3]> {
+    match x.shape() {
+        [n, c, rest @ ..] => Ok([*n, *c, rest.iter().product()]),
+        s => shape_err(op, format!("needs at least 2 dims, got {s:?}")),
+    }
+}
+
+fn same_shape<'a>(op: &'static str, x: &Tensor, y: &'a Tensor) -> Result<&'a Tensor> {
+    if y.shape() != x.shape() {
+        return shape_err(op, format!("{:?} * {:?}", x.shape(), y.shape()));
+    }
+    Ok(y)
+}
+
+fn reduce(
+    op: &'static str,
+    x: &Tensor,
+    view: [usize; 3],
+    count: usize,
+    term: Term,
+    scale: f32,
+) -> Result<Tensor> {
+    x.expect_dtype(op, DType::F32)?;
+    let gpu = x.gpu();
+    let (mode, y, m) = match term {
+        Term::Value => (0, x, x),
+        Term::SquaredDeviation(mean) => {
+            if mean.shape() != [view[1]] {
+                return shape_err(op, format!("mean {:?} for {view:?}", mean.shape()));
+            }
+            (1, x, mean)
+        }
+        Term::Product(y) => (2, same_shape(op, x, y)?, x),
+        Term::CenteredProduct(y, mean) => {
+            if mean.shape() != [view[1]] {
+                return shape_err(op, format!("mean {:?} for {view:?}", mean.shape()));
+            }
+            (3, same_shape(op, x, y)?, mean)
+        }
+    };
+    let params = Params {
+        outer: dim(op, view[0])?,
+        channels: dim(op, view[1])?,
+        inner: dim(op, view[2])?,
+        mode,
+        scale,
+        count: dim(op, count)?,
+    };
+    let out = Tensor::empty(gpu, op, &[view[1]], DType::F32)?;
+    launch(
+        gpu,
+        &shaders::REDUCE,
+        "channel_reduce",
+        &params,
+        &[x, y, m, &out],
+        gpu.grid(view[1] as u64, 1)?,
+    )?;
+    Ok(out)
+}
+
+/// Per-channel sum over every dim but the second, times `scale`: [N, C, ...] -> [C].
+pub fn channel_sum(x: &Tensor, term: Term, scale: f32) -> Result<Tensor> {
+    let view = channel_view("channel_sum", x)?;
+    reduce("channel_sum", x, view, x.numel(), term, scale)
+}
+
+/// Elements one workgroup adds in the first pass of a whole-tensor sum.
+const CHUNK: usize = 4096;
+
+/// Sum of all elements times `scale`, as a one-element tensor.
+pub fn sum_scaled(x: &Tensor, scale: f32) -> Result<Tensor> {
+    let n = x.numel();
+    if n <= CHUNK {
+        return reduce("sum", x, [1, 1, n], n, Term::Value, scale);
+    }
+    let chunks = n.div_ceil(CHUNK);
+    let partial = reduce("sum", x, [1, chunks, CHUNK], n, Term::Value, 1.0)?;
+    reduce("sum", &partial, [1, 1, chunks], chunks, Term::Value, scale)
+}
+
+/// Sum of all elements.
+pub fn sum(x: &Tensor) -> Result<Tensor> {
+    sum_scaled(x, 1.0)
+}
+
+/// Mean of all elements.
+pub fn mean(x: &Tensor) -> Result<Tensor> {
+    sum_scaled(x, 1.0 / x.numel() as f32)
+}
