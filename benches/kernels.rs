@@ -1,1 +1,163 @@
-fn main() {}
+//! Kernel throughput on the adapter in use (GFLOP/s or GB/s: criterion's
+//! "elem/s" counts FLOPs or bytes, see each group's name).
+//!
+//!     cargo bench --bench kernels [-- <filter>]
+
+use std::time::{Duration, Instant};
+
+use criterion::{
+    criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode, Throughput,
+};
+use rope_gpu::autograd::Var;
+use rope_gpu::ops::conv2d::{
+    conv2d, conv2d_input_grad, conv2d_weight_grad, ConvGeometry, ConvSpec, ConvTransposeSpec,
+};
+use rope_gpu::ops::{elementwise, matmul::matmul};
+use rope_gpu::{Gpu, Tensor};
+
+fn gpu() -> Gpu {
+    let gpu =
+        Gpu::shared().expect("a Vulkan adapter (lavapipe: apt-get install mesa-vulkan-drivers)");
+    eprintln!("adapter: {}", gpu.info().info.name);
+    gpu
+}
+
+fn random(gpu: &Gpu, shape: &[usize], seed: u32) -> Tensor {
+    let n: usize = shape.iter().product();
+    let mut s = seed.wrapping_mul(2654435761).max(1);
+    let v: Vec<f32> = (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            (s as f32 / u32::MAX as f32) * 2.0 - 1.0
+        })
+        .collect();
+    Tensor::from_f32(gpu, &v, shape).unwrap()
+}
+
+/// Times `iters` runs of `op` recorded back to back, waiting once at the end.
+fn timed<'a>(gpu: &'a Gpu, op: &'a mut dyn FnMut()) -> impl FnMut(u64) -> Duration + 'a {
+    move |iters| {
+        op();
+        gpu.synchronize().unwrap();
+        let start = Instant::now();
+        for _ in 0..iters {
+            op();
+        }
+        gpu.synchronize().unwrap();
+        start.elapsed()
+    }
+}
+
+fn conv_benches(c: &mut Criterion) {
+    let gpu = gpu();
+    let mut g = c.benchmark_group("conv GFLOP/s");
+    g.sampling_mode(SamplingMode::Flat)
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(4))
+        .warm_up_time(Duration::from_secs(1));
+    // (name, n, c, h, w, k, kernel, stride, pad)
+    let shapes = [
+        ("3x3 64->64 56x56 N8", 8, 64, 56, 56, 64, 3, 1, 1),
+        ("HRNet 3x3 32->32 120x160 N6", 6, 32, 120, 160, 32, 3, 1, 1),
+        ("stem 3->64 s2 480x640", 1, 3, 480, 640, 64, 3, 2, 1),
+        ("kp head 3x3 64->64 28x28 N64", 64, 64, 28, 28, 64, 3, 1, 1),
+    ];
+    for (name, n, ci, h, w, k, ks, s, p) in shapes {
+        let x = random(&gpu, &[n, ci, h, w], 1);
+        let wt = random(&gpu, &[k, ci, ks, ks], 2);
+        let b = random(&gpu, &[k], 3);
+        let spec = ConvSpec::new(s, p);
+        let geo = ConvGeometry::conv2d("bench", &x, &wt, spec).unwrap();
+        let flops = 2 * n * k * geo.oh * geo.ow * ci * ks * ks;
+        let dy = random(&gpu, &[n, k, geo.oh, geo.ow], 4);
+        g.throughput(Throughput::Elements(flops as u64));
+        g.bench_function(BenchmarkId::new("forward", name), |bch| {
+            bch.iter_custom(timed(&gpu, &mut || {
+                drop(conv2d(&x, &wt, Some(&b), spec).unwrap())
+            }))
+        });
+        g.bench_function(BenchmarkId::new("input grad", name), |bch| {
+            bch.iter_custom(timed(&gpu, &mut || {
+                drop(conv2d_input_grad(&dy, &wt, &geo).unwrap())
+            }))
+        });
+        g.bench_function(BenchmarkId::new("weight grad", name), |bch| {
+            bch.iter_custom(timed(&gpu, &mut || {
+                drop(conv2d_weight_grad(&x, &dy, &geo).unwrap())
+            }))
+        });
+        g.throughput(Throughput::Elements(3 * flops as u64));
+        g.bench_function(
+            BenchmarkId::new("forward+backward (3x fwd FLOPs)", name),
+            |bch| {
+                bch.iter_custom(timed(&gpu, &mut || {
+                    drop(conv2d(&x, &wt, Some(&b), spec).unwrap());
+                    drop(conv2d_input_grad(&dy, &wt, &geo).unwrap());
+                    drop(conv2d_weight_grad(&x, &dy, &geo).unwrap());
+                }))
+            },
+        );
+    }
+    // ROPE's keypoint deconvolution 64 -> 11, k4 s2 p1, 28 -> 56, 64 RoIs
+    let x = Var::constant(random(&gpu, &[64, 64, 28, 28], 5));
+    let wt = Var::constant(random(&gpu, &[64, 11, 4, 4], 6));
+    let spec = ConvTransposeSpec {
+        conv: ConvSpec::new(2, 1),
+        output_padding: [0, 0],
+    };
+    g.throughput(Throughput::Elements(
+        (2 * 64 * 64 * 28 * 28 * 11 * 16) as u64,
+    ));
+    g.bench_function("conv_transpose 64->11 k4 s2 28->56 N64 forward", |bch| {
+        bch.iter_custom(timed(&gpu, &mut || {
+            drop(x.conv_transpose2d(&wt, None, spec).unwrap())
+        }))
+    });
+    g.finish();
+}
+
+fn matmul_benches(c: &mut Criterion) {
+    let gpu = gpu();
+    let mut g = c.benchmark_group("matmul GFLOP/s");
+    g.sampling_mode(SamplingMode::Flat)
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(4))
+        .warm_up_time(Duration::from_secs(1));
+    for (name, m, k, n) in [
+        ("1024^3", 1024, 1024, 1024),
+        ("linear 1568->1024, 512 RoIs", 512, 1568, 1024),
+    ] {
+        let a = random(&gpu, &[m, k], 7);
+        let b = random(&gpu, &[k, n], 8);
+        g.throughput(Throughput::Elements((2 * m * k * n) as u64));
+        g.bench_function(name, |bch| {
+            bch.iter_custom(timed(&gpu, &mut || {
+                drop(matmul(&a, &b, false, false, None).unwrap())
+            }))
+        });
+    }
+    g.finish();
+}
+
+fn memory_benches(c: &mut Criterion) {
+    let gpu = gpu();
+    let mut g = c.benchmark_group("memory GB/s");
+    g.sampling_mode(SamplingMode::Flat)
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(3))
+        .warm_up_time(Duration::from_secs(1));
+    let n = 16 << 20;
+    let x = random(&gpu, &[n], 9);
+    g.throughput(Throughput::Bytes((8 * n) as u64));
+    g.bench_function("copy (scale_shift, read + write)", |bch| {
+        bch.iter_custom(timed(&gpu, &mut || {
+            drop(elementwise::scale_shift(&x, 1.0, 0.0).unwrap())
+        }))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, conv_benches, matmul_benches, memory_benches);
+criterion_main!(benches);

@@ -9,8 +9,15 @@ fn concat_and_slice_copy_exactly_and_route_gradients() {
     let mut r = rng(50);
     let (n, hw) = (3, [5, 7]);
     let sizes = [2, 5, 1];
-    let parts: Vec<Vec<f64>> = sizes.iter().map(|c| random(&mut r, n * c * hw[0] * hw[1])).collect();
-    let vars: Vec<Var> = parts.iter().zip(sizes).map(|(p, c)| Var::param(upload(&gpu, p, &[n, c, hw[0], hw[1]]))).collect();
+    let parts: Vec<Vec<f64>> = sizes
+        .iter()
+        .map(|c| random(&mut r, n * c * hw[0] * hw[1]))
+        .collect();
+    let vars: Vec<Var> = parts
+        .iter()
+        .zip(sizes)
+        .map(|(p, c)| Var::param(upload(&gpu, p, &[n, c, hw[0], hw[1]])))
+        .collect();
     let refs: Vec<&Var> = vars.iter().collect();
     let cat = Var::concat(&refs).unwrap();
     assert_eq!(cat.shape(), [n, 8, 5, 7]);
@@ -24,7 +31,9 @@ fn concat_and_slice_copy_exactly_and_route_gradients() {
     assert_close("concat", &download(cat.value()), &want, 0.0);
     // slice channels 1..6 back out, and check gradients land in the right parts
     let sl = cat.slice_channels(1, 5).unwrap();
-    let want_slice: Vec<f64> = (0..n).flat_map(|img| want[(img * 8 + 1) * plane..(img * 8 + 6) * plane].to_vec()).collect();
+    let want_slice: Vec<f64> = (0..n)
+        .flat_map(|img| want[(img * 8 + 1) * plane..(img * 8 + 6) * plane].to_vec())
+        .collect();
     assert_close("slice", &download(sl.value()), &want_slice, 0.0);
     let g = random(&mut r, n * 5 * plane);
     sl.backward_with(upload(&gpu, &g, &[n, 5, 5, 7])).unwrap();
@@ -37,7 +46,10 @@ fn concat_and_slice_copy_exactly_and_route_gradients() {
             assert_eq!(g0[(img * 2 + 1) * plane + i], g[(img * 5) * plane + i]);
             assert_eq!(g2[img * plane + i], 0.0);
             for c in 0..4 {
-                assert_eq!(g1[(img * 5 + c) * plane + i], g[(img * 5 + 1 + c) * plane + i]);
+                assert_eq!(
+                    g1[(img * 5 + c) * plane + i],
+                    g[(img * 5 + 1 + c) * plane + i]
+                );
             }
             assert_eq!(g1[(img * 5 + 4) * plane + i], 0.0);
         }

@@ -3,6 +3,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rope_gpu::gpu::GpuOptions;
 use rope_gpu::{Gpu, Tensor};
 
 /// The shared device with poisoning on: every buffer an op allocates starts as
@@ -13,6 +14,21 @@ pub fn gpu() -> Gpu {
     );
     gpu.set_poison(true);
     gpu
+}
+
+/// The shared device and a second one restricted to the portable kernels: ops
+/// with adapter-specific variants are checked on both.
+pub fn gpus() -> [Gpu; 2] {
+    static PORTABLE: std::sync::OnceLock<Gpu> = std::sync::OnceLock::new();
+    let portable = PORTABLE.get_or_init(|| {
+        let gpu = Gpu::with_options(GpuOptions {
+            portable_only: true,
+        })
+        .expect("a Vulkan adapter");
+        gpu.set_poison(true);
+        gpu
+    });
+    [gpu(), portable.clone()]
 }
 
 pub fn rng(seed: u64) -> ChaCha8Rng {

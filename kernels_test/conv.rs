@@ -202,43 +202,44 @@ fn cases() -> Vec<Case> {
 
 #[test]
 fn conv2d_forward_and_gradients_match_reference() {
-    let gpu = gpu();
-    let mut r = rng(1);
-    for c in cases() {
-        let [oh, ow] = c.out();
-        let x = random(&mut r, c.n * c.c * c.h * c.w);
-        let w = random(&mut r, c.k * c.c * c.kh * c.kw);
-        let b = random(&mut r, c.k);
-        let dy = random(&mut r, c.n * c.k * oh * ow);
-        let (tx, tw, tb) = (
-            upload(&gpu, &x, &[c.n, c.c, c.h, c.w]),
-            upload(&gpu, &w, &[c.k, c.c, c.kh, c.kw]),
-            upload(&gpu, &b, &[c.k]),
-        );
-        let tdy = upload(&gpu, &dy, &[c.n, c.k, oh, ow]);
-        let y = conv2d(&tx, &tw, Some(&tb), c.spec()).unwrap();
-        assert_eq!(y.shape(), [c.n, c.k, oh, ow], "{c:?}");
-        assert_close(
-            &format!("conv2d {c:?}"),
-            &download(&y),
-            &conv_ref(&c, &x, &w, &b),
-            TOL,
-        );
-        let g = ConvGeometry::conv2d("test", &tx, &tw, c.spec()).unwrap();
-        let dx = conv2d_input_grad(&tdy, &tw, &g).unwrap();
-        assert_close(
-            &format!("conv2d dx {c:?}"),
-            &download(&dx),
-            &conv_input_grad_ref(&c, &dy, &w),
-            TOL,
-        );
-        let dw = conv2d_weight_grad(&tx, &tdy, &g).unwrap();
-        assert_close(
-            &format!("conv2d dw {c:?}"),
-            &download(&dw),
-            &conv_weight_grad_ref(&c, &x, &dy),
-            TOL,
-        );
+    for gpu in gpus() {
+        let mut r = rng(1);
+        for c in cases() {
+            let [oh, ow] = c.out();
+            let x = random(&mut r, c.n * c.c * c.h * c.w);
+            let w = random(&mut r, c.k * c.c * c.kh * c.kw);
+            let b = random(&mut r, c.k);
+            let dy = random(&mut r, c.n * c.k * oh * ow);
+            let (tx, tw, tb) = (
+                upload(&gpu, &x, &[c.n, c.c, c.h, c.w]),
+                upload(&gpu, &w, &[c.k, c.c, c.kh, c.kw]),
+                upload(&gpu, &b, &[c.k]),
+            );
+            let tdy = upload(&gpu, &dy, &[c.n, c.k, oh, ow]);
+            let y = conv2d(&tx, &tw, Some(&tb), c.spec()).unwrap();
+            assert_eq!(y.shape(), [c.n, c.k, oh, ow], "{c:?}");
+            assert_close(
+                &format!("conv2d {c:?}"),
+                &download(&y),
+                &conv_ref(&c, &x, &w, &b),
+                TOL,
+            );
+            let g = ConvGeometry::conv2d("test", &tx, &tw, c.spec()).unwrap();
+            let dx = conv2d_input_grad(&tdy, &tw, &g).unwrap();
+            assert_close(
+                &format!("conv2d dx {c:?}"),
+                &download(&dx),
+                &conv_input_grad_ref(&c, &dy, &w),
+                TOL,
+            );
+            let dw = conv2d_weight_grad(&tx, &tdy, &g).unwrap();
+            assert_close(
+                &format!("conv2d dw {c:?}"),
+                &download(&dw),
+                &conv_weight_grad_ref(&c, &x, &dy),
+                TOL,
+            );
+        }
     }
 }
 
@@ -274,93 +275,95 @@ fn conv2d_reference_gradients_match_finite_differences() {
 /// conv (with weight [in, out, kh, kw] read as the conv's [k, c, kh, kw]).
 #[test]
 fn conv_transpose2d_matches_reference() {
-    let gpu = gpu();
-    let mut r = rng(3);
-    // (n, in, h, w, out, k, stride, pad, output_padding, dilation)
-    let cases = [
-        (2, 5, 4, 3, 3, 4, 2, 1, 0, 1),
-        (1, 64 / 8, 7, 7, 11, 4, 2, 1, 0, 1),
-        (3, 3, 5, 6, 4, 3, 2, 1, 1, 1),
-        (1, 2, 3, 5, 3, 3, 1, 0, 0, 2),
-        (2, 4, 6, 5, 2, 5, 3, 2, 2, 1),
-    ];
-    for (n, cin, h, w, cout, k, s, p, op, d) in cases {
-        let spec = ConvTransposeSpec {
-            conv: ConvSpec {
+    for gpu in gpus() {
+        let mut r = rng(3);
+        // (n, in, h, w, out, k, stride, pad, output_padding, dilation)
+        let cases = [
+            (2, 5, 4, 3, 3, 4, 2, 1, 0, 1),
+            (1, 64 / 8, 7, 7, 11, 4, 2, 1, 0, 1),
+            (3, 3, 5, 6, 4, 3, 2, 1, 1, 1),
+            (1, 2, 3, 5, 3, 3, 1, 0, 0, 2),
+            (2, 4, 6, 5, 2, 5, 3, 2, 2, 1),
+        ];
+        for (n, cin, h, w, cout, k, s, p, op, d) in cases {
+            let spec = ConvTransposeSpec {
+                conv: ConvSpec {
+                    stride: [s; 2],
+                    padding: [p; 2],
+                    dilation: [d; 2],
+                },
+                output_padding: [op; 2],
+            };
+            let oh = (h - 1) * s + d * (k - 1) + op + 1 - 2 * p;
+            let ow = (w - 1) * s + d * (k - 1) + op + 1 - 2 * p;
+            let conv = Case {
+                n,
+                c: cout,
+                h: oh,
+                w: ow,
+                k: cin,
+                kh: k,
+                kw: k,
                 stride: [s; 2],
-                padding: [p; 2],
-                dilation: [d; 2],
-            },
-            output_padding: [op; 2],
-        };
-        let oh = (h - 1) * s + d * (k - 1) + op + 1 - 2 * p;
-        let ow = (w - 1) * s + d * (k - 1) + op + 1 - 2 * p;
-        let conv = Case {
-            n,
-            c: cout,
-            h: oh,
-            w: ow,
-            k: cin,
-            kh: k,
-            kw: k,
-            stride: [s; 2],
-            pad: [p; 2],
-            dil: [d; 2],
-        };
-        assert_eq!(conv.out(), [h, w]);
-        let x = random(&mut r, n * cin * h * w);
-        let wt = random(&mut r, cin * cout * k * k);
-        let b = random(&mut r, cout);
-        let dy = random(&mut r, n * cout * oh * ow);
-        let (tx, tw, tb) = (
-            upload(&gpu, &x, &[n, cin, h, w]),
-            upload(&gpu, &wt, &[cin, cout, k, k]),
-            upload(&gpu, &b, &[cout]),
-        );
-        let y = conv_transpose2d(&tx, &tw, Some(&tb), spec).unwrap();
-        assert_eq!(y.shape(), [n, cout, oh, ow]);
-        let mut want = conv_input_grad_ref(&conv, &x, &wt);
-        want.iter_mut()
-            .enumerate()
-            .for_each(|(i, v)| *v += b[(i / (oh * ow)) % cout]);
-        assert_close("conv_transpose2d", &download(&y), &want, TOL);
-        let g = conv_transpose_geometry(&tx, &tw, spec).unwrap();
-        let tdy = upload(&gpu, &dy, &[n, cout, oh, ow]);
-        let dx = conv_transpose2d_input_grad(&tdy, &tw, &g).unwrap();
-        let zero = vec![0.0; cin];
-        assert_close(
-            "conv_transpose2d dx",
-            &download(&dx),
-            &conv_ref(&conv, &dy, &wt, &zero),
-            TOL,
-        );
-        let dw = conv_transpose2d_weight_grad(&tx, &tdy, &g).unwrap();
-        assert_close(
-            "conv_transpose2d dw",
-            &download(&dw),
-            &conv_weight_grad_ref(&conv, &dy, &x),
-            TOL,
-        );
+                pad: [p; 2],
+                dil: [d; 2],
+            };
+            assert_eq!(conv.out(), [h, w]);
+            let x = random(&mut r, n * cin * h * w);
+            let wt = random(&mut r, cin * cout * k * k);
+            let b = random(&mut r, cout);
+            let dy = random(&mut r, n * cout * oh * ow);
+            let (tx, tw, tb) = (
+                upload(&gpu, &x, &[n, cin, h, w]),
+                upload(&gpu, &wt, &[cin, cout, k, k]),
+                upload(&gpu, &b, &[cout]),
+            );
+            let y = conv_transpose2d(&tx, &tw, Some(&tb), spec).unwrap();
+            assert_eq!(y.shape(), [n, cout, oh, ow]);
+            let mut want = conv_input_grad_ref(&conv, &x, &wt);
+            want.iter_mut()
+                .enumerate()
+                .for_each(|(i, v)| *v += b[(i / (oh * ow)) % cout]);
+            assert_close("conv_transpose2d", &download(&y), &want, TOL);
+            let g = conv_transpose_geometry(&tx, &tw, spec).unwrap();
+            let tdy = upload(&gpu, &dy, &[n, cout, oh, ow]);
+            let dx = conv_transpose2d_input_grad(&tdy, &tw, &g).unwrap();
+            let zero = vec![0.0; cin];
+            assert_close(
+                "conv_transpose2d dx",
+                &download(&dx),
+                &conv_ref(&conv, &dy, &wt, &zero),
+                TOL,
+            );
+            let dw = conv_transpose2d_weight_grad(&tx, &tdy, &g).unwrap();
+            assert_close(
+                "conv_transpose2d dw",
+                &download(&dw),
+                &conv_weight_grad_ref(&conv, &dy, &x),
+                TOL,
+            );
+        }
     }
 }
 
 #[test]
 fn conv_rejects_bad_shapes_with_clear_errors() {
-    let gpu = gpu();
-    let x = upload(&gpu, &[1.0; 2 * 3 * 4 * 4], &[2, 3, 4, 4]);
-    let w = upload(&gpu, &[1.0; 5 * 2 * 3 * 3], &[5, 2, 3, 3]);
-    let e = conv2d(&x, &w, None, ConvSpec::new(1, 1))
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("conv2d") && e.contains("3 channels"), "{e}");
-    let w7 = upload(&gpu, &[1.0; 5 * 3 * 7 * 7], &[5, 3, 7, 7]);
-    let e = conv2d(&x, &w7, None, ConvSpec::new(1, 0))
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("does not fit"), "{e}");
-    let flat = upload(&gpu, &[1.0; 4], &[4]);
-    assert!(conv2d(&flat, &w, None, ConvSpec::new(1, 1))
-        .unwrap_err()
-        .to_string()
-        .contains("NCHW"));
+    for gpu in gpus() {
+        let x = upload(&gpu, &[1.0; 2 * 3 * 4 * 4], &[2, 3, 4, 4]);
+        let w = upload(&gpu, &[1.0; 5 * 2 * 3 * 3], &[5, 2, 3, 3]);
+        let e = conv2d(&x, &w, None, ConvSpec::new(1, 1))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("conv2d") && e.contains("3 channels"), "{e}");
+        let w7 = upload(&gpu, &[1.0; 5 * 3 * 7 * 7], &[5, 3, 7, 7]);
+        let e = conv2d(&x, &w7, None, ConvSpec::new(1, 0))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("does not fit"), "{e}");
+        let flat = upload(&gpu, &[1.0; 4], &[4]);
+        assert!(conv2d(&flat, &w, None, ConvSpec::new(1, 1))
+            .unwrap_err()
+            .to_string()
+            .contains("NCHW"));
+    }
 }

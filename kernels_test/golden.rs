@@ -15,20 +15,35 @@ struct Golden {
 
 impl Golden {
     fn open(name: &str) -> Golden {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("kernels_test/golden").join(format!("{name}.safetensors"));
-        Golden { bytes: std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())) }
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("kernels_test/golden")
+            .join(format!("{name}.safetensors"));
+        Golden {
+            bytes: std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+        }
     }
     fn cases(&self) -> usize {
         let st = SafeTensors::deserialize(&self.bytes).unwrap();
-        st.names().iter().filter(|n| n.ends_with(".params") || n.ends_with(".gamma")).count()
+        st.names()
+            .iter()
+            .filter(|n| n.ends_with(".params") || n.ends_with(".gamma"))
+            .count()
     }
     /// (values as f64, shape)
     fn get(&self, name: &str) -> (Vec<f64>, Vec<usize>) {
         let st = SafeTensors::deserialize(&self.bytes).unwrap();
         let t = st.tensor(name).unwrap_or_else(|e| panic!("{name}: {e}"));
         let values = match t.dtype() {
-            Dtype::F32 => t.data().chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap()) as f64).collect(),
-            Dtype::I64 => t.data().chunks_exact(8).map(|b| i64::from_le_bytes(b.try_into().unwrap()) as f64).collect(),
+            Dtype::F32 => t
+                .data()
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes(b.try_into().unwrap()) as f64)
+                .collect(),
+            Dtype::I64 => t
+                .data()
+                .chunks_exact(8)
+                .map(|b| i64::from_le_bytes(b.try_into().unwrap()) as f64)
+                .collect(),
             d => panic!("{name}: unexpected dtype {d:?}"),
         };
         (values, t.shape().to_vec())
@@ -53,9 +68,20 @@ fn conv_transpose2d_matches_torch() {
     assert_eq!(gold.cases(), 4);
     for i in 0..gold.cases() {
         let c = |s: &str| format!("case{i}.{s}");
-        let p: Vec<usize> = gold.values(&c("params")).iter().map(|&v| v as usize).collect();
-        let spec = ConvTransposeSpec { conv: ConvSpec::new(p[0], p[1]).with_dilation(p[3]), output_padding: [p[2]; 2] };
-        let (x, w, b) = (gold.var(&gpu, &c("x")), gold.var(&gpu, &c("w")), gold.var(&gpu, &c("b")));
+        let p: Vec<usize> = gold
+            .values(&c("params"))
+            .iter()
+            .map(|&v| v as usize)
+            .collect();
+        let spec = ConvTransposeSpec {
+            conv: ConvSpec::new(p[0], p[1]).with_dilation(p[3]),
+            output_padding: [p[2]; 2],
+        };
+        let (x, w, b) = (
+            gold.var(&gpu, &c("x")),
+            gold.var(&gpu, &c("w")),
+            gold.var(&gpu, &c("b")),
+        );
         let y = x.conv_transpose2d(&w, Some(&b), spec).unwrap();
         let (want, shape) = gold.get(&c("y"));
         assert_eq!(y.shape(), &shape[..]);
@@ -99,17 +125,41 @@ fn batch_norm_matches_torch() {
             momentum: 0.1,
             eps: 1e-5,
         };
-        let (x, gamma, beta) = (gold.var(&gpu, &c("x")), gold.var(&gpu, &c("gamma")), gold.var(&gpu, &c("beta")));
+        let (x, gamma, beta) = (
+            gold.var(&gpu, &c("x")),
+            gold.var(&gpu, &c("gamma")),
+            gold.var(&gpu, &c("beta")),
+        );
         let y = x.batch_norm(&gamma, &beta, &state, true).unwrap();
-        assert_close(&c("y_train"), &download(y.value()), &gold.values(&c("y_train")), TOL);
-        assert_close(&c("running_mean"), &download(&state.running_mean), &gold.values(&c("running_mean_after")), TOL);
-        assert_close(&c("running_var"), &download(&state.running_var), &gold.values(&c("running_var_after")), TOL);
+        assert_close(
+            &c("y_train"),
+            &download(y.value()),
+            &gold.values(&c("y_train")),
+            TOL,
+        );
+        assert_close(
+            &c("running_mean"),
+            &download(&state.running_mean),
+            &gold.values(&c("running_mean_after")),
+            TOL,
+        );
+        assert_close(
+            &c("running_var"),
+            &download(&state.running_var),
+            &gold.values(&c("running_var_after")),
+            TOL,
+        );
         let (g, gs) = gold.get(&c("g"));
         y.backward_with(upload(&gpu, &g, &gs)).unwrap();
         assert_close(&c("dx"), &grad(&x), &gold.values(&c("dx")), TOL);
         assert_close(&c("dgamma"), &grad(&gamma), &gold.values(&c("dgamma")), TOL);
         assert_close(&c("dbeta"), &grad(&beta), &gold.values(&c("dbeta")), TOL);
         let y_eval = x.batch_norm(&gamma, &beta, &state, false).unwrap();
-        assert_close(&c("y_eval"), &download(y_eval.value()), &gold.values(&c("y_eval")), TOL);
+        assert_close(
+            &c("y_eval"),
+            &download(y_eval.value()),
+            &gold.values(&c("y_eval")),
+            TOL,
+        );
     }
 }

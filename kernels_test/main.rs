@@ -3,13 +3,13 @@
 //! poisoned first; every backward against finite differences and the reference
 //! backward; PyTorch goldens for the semantics ROPE inherits.
 
+mod autograd;
+mod batch_norm;
+mod channels;
 mod common;
 mod conv;
 mod elementwise;
-mod matmul;
-mod batch_norm;
-mod channels;
-mod resize;
-mod autograd;
-mod runtime;
 mod golden;
+mod matmul;
+mod resize;
+mod runtime;

@@ -8,7 +8,9 @@ use rope_gpu::ops::resize;
 
 fn nearest_ref(x: &[f64], planes: usize, h: usize, w: usize, f: usize) -> Vec<f64> {
     let (oh, ow) = (h * f, w * f);
-    (0..planes * oh * ow).map(|i| x[((i / (oh * ow)) * h + (i / ow) % oh / f) * w + (i % ow) / f]).collect()
+    (0..planes * oh * ow)
+        .map(|i| x[((i / (oh * ow)) * h + (i / ow) % oh / f) * w + (i % ow) / f])
+        .collect()
 }
 
 /// torch's area_pixel_compute_source_index with align_corners = false.
@@ -25,7 +27,8 @@ fn bilinear_ref(x: &[f64], planes: usize, h: usize, w: usize, oh: usize, ow: usi
             let (y0, y1, ly) = taps((i / ow) % oh, h, oh);
             let (x0, x1, lx) = taps(i % ow, w, ow);
             let at = |y: usize, xx: usize| x[((i / (oh * ow)) * h + y) * w + xx];
-            (1.0 - ly) * ((1.0 - lx) * at(y0, x0) + lx * at(y0, x1)) + ly * ((1.0 - lx) * at(y1, x0) + lx * at(y1, x1))
+            (1.0 - ly) * ((1.0 - lx) * at(y0, x0) + lx * at(y0, x1))
+                + ly * ((1.0 - lx) * at(y1, x0) + lx * at(y1, x1))
         })
         .collect()
 }
@@ -34,16 +37,27 @@ fn bilinear_ref(x: &[f64], planes: usize, h: usize, w: usize, oh: usize, ow: usi
 fn nearest_upsampling_and_gradient_match_reference() {
     let gpu = gpu();
     let mut r = rng(30);
-    for (n, c, h, w, f) in [(1, 1, 1, 1, 2), (2, 3, 5, 7, 2), (1, 4, 3, 2, 4), (3, 2, 6, 5, 8)] {
+    for (n, c, h, w, f) in [
+        (1, 1, 1, 1, 2),
+        (2, 3, 5, 7, 2),
+        (1, 4, 3, 2, 4),
+        (3, 2, 6, 5, 8),
+    ] {
         let x = random(&mut r, n * c * h * w);
         let g = random(&mut r, n * c * h * w * f * f);
         let want = nearest_ref(&x, n * c, h, w, f);
         let v = Var::param(upload(&gpu, &x, &[n, c, h, w]));
         let y = v.upsample_nearest(f).unwrap();
         assert_close("nearest", &download(y.value()), &want, 0.0);
-        y.backward_with(upload(&gpu, &g, &[n, c, h * f, w * f])).unwrap();
+        y.backward_with(upload(&gpu, &g, &[n, c, h * f, w * f]))
+            .unwrap();
         let numeric = numeric_vjp(&|x| nearest_ref(x, n * c, h, w, f), &x, &g);
-        assert_close("nearest backward", &download(v.grad().as_ref().unwrap()), &numeric, 1e-6);
+        assert_close(
+            "nearest backward",
+            &download(v.grad().as_ref().unwrap()),
+            &numeric,
+            1e-6,
+        );
     }
 }
 
@@ -52,16 +66,33 @@ fn bilinear_resize_and_gradient_match_reference() {
     let gpu = gpu();
     let mut r = rng(31);
     // up x2 (ROPE's 56 -> 112), odd up, down, mixed, to 1x1 and from 1x1
-    for (n, c, h, w, oh, ow) in [(2, 3, 7, 7, 14, 14), (1, 2, 5, 3, 13, 7), (2, 1, 9, 11, 4, 5), (1, 3, 6, 4, 3, 9), (1, 1, 4, 5, 1, 1), (1, 2, 1, 1, 3, 4)] {
+    for (n, c, h, w, oh, ow) in [
+        (2, 3, 7, 7, 14, 14),
+        (1, 2, 5, 3, 13, 7),
+        (2, 1, 9, 11, 4, 5),
+        (1, 3, 6, 4, 3, 9),
+        (1, 1, 4, 5, 1, 1),
+        (1, 2, 1, 1, 3, 4),
+    ] {
         let x = random(&mut r, n * c * h * w);
         let g = random(&mut r, n * c * oh * ow);
         let f = |x: &[f64]| bilinear_ref(x, n * c, h, w, oh, ow);
         let v = Var::param(upload(&gpu, &x, &[n, c, h, w]));
         let y = v.bilinear([oh, ow]).unwrap();
-        assert_close(&format!("bilinear {h}x{w}->{oh}x{ow}"), &download(y.value()), &f(&x), 1e-6);
+        assert_close(
+            &format!("bilinear {h}x{w}->{oh}x{ow}"),
+            &download(y.value()),
+            &f(&x),
+            1e-6,
+        );
         y.backward_with(upload(&gpu, &g, &[n, c, oh, ow])).unwrap();
         let numeric = numeric_vjp(&f, &x, &g);
-        assert_close(&format!("bilinear backward {h}x{w}->{oh}x{ow}"), &download(v.grad().as_ref().unwrap()), &numeric, 1e-5);
+        assert_close(
+            &format!("bilinear backward {h}x{w}->{oh}x{ow}"),
+            &download(v.grad().as_ref().unwrap()),
+            &numeric,
+            1e-5,
+        );
     }
 }
 
@@ -71,5 +102,8 @@ fn resize_rejects_bad_arguments() {
     let x = upload(&gpu, &[1.0; 12], &[1, 1, 3, 4]);
     assert!(resize::upsample_nearest(&x, 0).is_err());
     assert!(resize::bilinear(&x, [0, 2]).is_err());
-    assert!(resize::upsample_nearest_backward(&x, 2).unwrap_err().to_string().contains("x2"));
+    assert!(resize::upsample_nearest_backward(&x, 2)
+        .unwrap_err()
+        .to_string()
+        .contains("x2"));
 }

@@ -19,12 +19,22 @@ fn shader_directory_and_registry_agree() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
     let mut files: Vec<String> = std::fs::read_dir(dir)
         .unwrap()
-        .map(|e| e.unwrap().path().file_stem().unwrap().to_string_lossy().into_owned())
+        .map(|e| {
+            e.unwrap()
+                .path()
+                .file_stem()
+                .unwrap()
+                .to_string_lossy()
+                .into_owned()
+        })
         .collect();
     files.sort();
     let mut registered: Vec<String> = ALL.iter().map(|s| s.name.to_string()).collect();
     registered.sort();
-    assert_eq!(files, registered, "every shaders/*.wgsl is registered in src/shaders.rs");
+    assert_eq!(
+        files, registered,
+        "every shaders/*.wgsl is registered in src/shaders.rs"
+    );
 }
 
 #[test]
@@ -70,4 +80,13 @@ fn dtype_mismatch_is_an_error() {
     assert_eq!(t.to_vec_u32().unwrap(), vec![1, 2, 3]);
     assert!(t.to_vec().unwrap_err().to_string().contains("expected F32"));
     assert!(rope_gpu::ops::elementwise::relu(&t).is_err());
+}
+
+#[test]
+fn lavapipe_runs_the_subgroup_kernels_and_the_portable_device_does_not() {
+    let [fast, portable] = gpus();
+    if fast.info().info.name.contains("llvmpipe") {
+        assert!(fast.subgroup8(), "lavapipe has 8-lane subgroups");
+    }
+    assert!(!portable.subgroup8());
 }

@@ -27,6 +27,7 @@ shaders! {
     CHANNELS = "channels";
     MATMUL = "matmul";
     CONV2D = "conv2d";
+    CONV2D_SUBGROUP = "conv2d_subgroup", true;
     RESIZE = "resize";
     BATCH_NORM = "batch_norm";
 }

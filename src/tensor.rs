@@ -77,6 +77,29 @@ impl Tensor {
         })
     }
 
+    /// A cached i32 table (see [`Gpu::constant`]).
+    pub fn constant_i32(
+        gpu: &Gpu,
+        key: String,
+        shape: &[usize],
+        make: impl FnOnce() -> Vec<i32>,
+    ) -> Result<Tensor> {
+        let numel = checked_numel("constant", shape)?;
+        let storage = gpu.constant(key, || bytemuck::cast_slice(&make()).to_vec())?;
+        if storage.buffer().size() < numel as u64 * 4 {
+            return shape_err(
+                "constant",
+                format!("cached table is smaller than {shape:?}"),
+            );
+        }
+        Ok(Tensor {
+            gpu: gpu.clone(),
+            storage,
+            shape: shape.to_vec(),
+            dtype: DType::I32,
+        })
+    }
+
     /// Uploads f32 values.
     pub fn from_f32(gpu: &Gpu, data: &[f32], shape: &[usize]) -> Result<Tensor> {
         Self::upload(

@@ -6,6 +6,7 @@ mod pipelines;
 mod pool;
 mod recorder;
 
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
@@ -34,6 +35,16 @@ struct Inner {
     pool: BufferPool,
     recorder: Mutex<Recorder>,
     poison: AtomicBool,
+    portable_only: bool,
+    constants: Mutex<HashMap<String, Arc<PooledBuffer>>>,
+}
+
+/// How to open a device.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct GpuOptions {
+    /// Use only the portable kernels, even where adapter-specific ones exist
+    /// (the test suite checks both kinds on one machine this way).
+    pub portable_only: bool,
 }
 
 /// A buffer range bound to one binding of a dispatch.
@@ -58,6 +69,11 @@ pub struct Dispatch<'a> {
 impl Gpu {
     /// Opens the best adapter (or the one `ROPE_GPU_ADAPTER` names).
     pub fn new() -> Result<Gpu> {
+        Self::with_options(GpuOptions::default())
+    }
+
+    /// Opens the best adapter with the given options.
+    pub fn with_options(options: GpuOptions) -> Result<Gpu> {
         let (device, queue, info) = adapter::open_device()?;
         let align = info.limits.min_uniform_buffer_offset_alignment;
         let recorder = Mutex::new(Recorder::new(&device, align));
@@ -69,6 +85,8 @@ impl Gpu {
             pool: BufferPool::default(),
             recorder,
             poison: AtomicBool::new(false),
+            portable_only: options.portable_only,
+            constants: Mutex::default(),
         })))
     }
 
@@ -83,6 +101,26 @@ impl Gpu {
 
     pub fn info(&self) -> &DeviceInfo {
         &self.0.info
+    }
+
+    /// Whether the kernels written for 8-lane subgroups (lavapipe) are used.
+    pub fn subgroup8(&self) -> bool {
+        !self.0.portable_only && self.0.info.subgroup_size == Some(8)
+    }
+
+    /// A read-only buffer of constants (tables that depend only on shapes),
+    /// made by `make` the first time `key` is asked for and kept after.
+    pub fn constant(
+        &self,
+        key: String,
+        make: impl FnOnce() -> Vec<u8>,
+    ) -> Result<Arc<PooledBuffer>> {
+        if let Some(b) = self.0.constants.lock().unwrap().get(&key) {
+            return Ok(b.clone());
+        }
+        let buffer = Arc::new(self.upload("constant", &make())?);
+        self.0.constants.lock().unwrap().insert(key, buffer.clone());
+        Ok(buffer)
     }
 
     pub fn device(&self) -> &wgpu::Device {

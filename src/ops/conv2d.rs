@@ -6,7 +6,7 @@
 //! weight-gradient GEMM over output pixels, split for parallelism.
 
 use crate::error::{shape_err, Result};
-use crate::ops::{dim, launch, per_element};
+use crate::ops::{conv2d_subgroup, dim, launch, per_element};
 use crate::shaders;
 use crate::tensor::{DType, Tensor};
 
@@ -50,6 +50,14 @@ pub struct ConvGeometry {
     pub oh: usize,
     pub ow: usize,
     pub spec: ConvSpec,
+}
+
+/// Which side of a convolution's geometry a gather GEMM reads from: the
+/// input (the forward pass) or the output (the input gradient).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Side {
+    Forward,
+    InputGrad,
 }
 
 #[repr(C)]
@@ -182,8 +190,65 @@ impl ConvGeometry {
     }
 }
 
-/// Packs the weight as the B matrix of a gather GEMM and runs it.
-fn gather_gemm(
+/// The gather GEMM of one side, on the adapter's best kernels.
+fn gather(
+    src: &Tensor,
+    weight: &Tensor,
+    bias: Option<&Tensor>,
+    g: &ConvGeometry,
+    side: Side,
+) -> Result<Tensor> {
+    let out_shape = match side {
+        Side::Forward => [g.n, g.k, g.oh, g.ow],
+        Side::InputGrad => [g.n, g.c, g.h, g.w],
+    };
+    if src.gpu().subgroup8() {
+        return conv2d_subgroup::gather(src, weight, bias, g, side, out_shape);
+    }
+    let (params, pack_mode) = match side {
+        Side::Forward => (g.forward_params()?, 0),
+        Side::InputGrad => (g.input_grad_params()?, 1),
+    };
+    portable_gather(src, weight, bias, params, pack_mode, out_shape)
+}
+
+/// op(a) b as a 1x1 convolution on the subgroup kernels, or None where the
+/// adapter has none (the portable matmul kernel is the better fallback there).
+pub(crate) fn subgroup_matmul(
+    a: &Tensor,
+    b: &Tensor,
+    bias: Option<&Tensor>,
+) -> Result<Option<Tensor>> {
+    if !a.gpu().subgroup8() {
+        return Ok(None);
+    }
+    let ([m, k], [_, n]) = ([a.shape()[0], a.shape()[1]], [b.shape()[0], b.shape()[1]]);
+    // dx[m, c] = sum_k dy[m, k] w[k, c]: the input gradient of a 1x1 conv
+    let g = ConvGeometry {
+        n: m,
+        c: n,
+        h: 1,
+        w: 1,
+        k,
+        kh: 1,
+        kw: 1,
+        oh: 1,
+        ow: 1,
+        spec: ConvSpec::new(1, 0),
+    };
+    let y = conv2d_subgroup::gather(
+        &a.reshape(&[m, k, 1, 1])?,
+        &b.reshape(&[k, n, 1, 1])?,
+        bias,
+        &g,
+        Side::InputGrad,
+        [m, n, 1, 1],
+    )?;
+    Ok(Some(y.reshape(&[m, n])?))
+}
+
+/// The portable gather: packs the weight as the B matrix and runs the GEMM.
+fn portable_gather(
     src: &Tensor,
     weight: &Tensor,
     bias: Option<&Tensor>,
@@ -243,27 +308,13 @@ pub fn conv2d(
 ) -> Result<Tensor> {
     let g = ConvGeometry::conv2d("conv2d", x, weight, spec)?;
     check_bias("conv2d", bias, g.k)?;
-    gather_gemm(
-        x,
-        weight,
-        bias,
-        g.forward_params()?,
-        0,
-        [g.n, g.k, g.oh, g.ow],
-    )
+    gather(x, weight, bias, &g, Side::Forward)
 }
 
 /// Gradient of conv2d with respect to its input.
 pub fn conv2d_input_grad(grad_out: &Tensor, weight: &Tensor, g: &ConvGeometry) -> Result<Tensor> {
     check_grad("conv2d_input_grad", grad_out, [g.n, g.k, g.oh, g.ow])?;
-    gather_gemm(
-        grad_out,
-        weight,
-        None,
-        g.input_grad_params()?,
-        1,
-        [g.n, g.c, g.h, g.w],
-    )
+    gather(grad_out, weight, None, g, Side::InputGrad)
 }
 
 fn check_grad(op: &'static str, t: &Tensor, shape: [usize; 4]) -> Result<()> {
@@ -278,6 +329,9 @@ pub fn conv2d_weight_grad(x: &Tensor, grad_out: &Tensor, g: &ConvGeometry) -> Re
     let op = "conv2d_weight_grad";
     check_grad(op, grad_out, [g.n, g.k, g.oh, g.ow])?;
     check_grad(op, x, [g.n, g.c, g.h, g.w])?;
+    if x.gpu().subgroup8() {
+        return conv2d_subgroup::weight_grad(x, grad_out, g);
+    }
     let gpu = x.gpu();
     let pixels = g.n * g.oh * g.ow;
     let rows = g.c * g.kh * g.kw;
@@ -288,7 +342,6 @@ pub fn conv2d_weight_grad(x: &Tensor, grad_out: &Tensor, g: &ConvGeometry) -> Re
     let splits = pixels.div_ceil(split_len);
     let params = Params {
         split_len: dim(op, split_len)?,
-        splits: dim(op, splits)?,
         ..g.forward_params()?
     };
     let partial = Tensor::empty(gpu, op, &[splits, g.k, rows], DType::F32)?;
@@ -301,14 +354,25 @@ pub fn conv2d_weight_grad(x: &Tensor, grad_out: &Tensor, g: &ConvGeometry) -> Re
         &[x, grad_out, grad_out, &partial],
         groups,
     )?;
+    sum_splits(&partial, g)
+}
+
+/// Adds the [splits, k, c * kh * kw] partial weight gradients into [k, c, kh, kw].
+pub(crate) fn sum_splits(partial: &Tensor, g: &ConvGeometry) -> Result<Tensor> {
+    let op = "conv2d_weight_grad";
+    let gpu = partial.gpu();
+    let params = Params {
+        splits: dim(op, partial.shape()[0])?,
+        ..g.forward_params()?
+    };
     let out = Tensor::empty(gpu, op, &[g.k, g.c, g.kh, g.kw], DType::F32)?;
     launch(
         gpu,
         &shaders::CONV2D,
         "sum_splits",
         &params,
-        &[&partial, &partial, &partial, &out],
-        per_element(gpu, g.k * rows)?,
+        &[partial, partial, partial, &out],
+        per_element(gpu, out.numel())?,
     )?;
     Ok(out)
 }
@@ -380,14 +444,7 @@ pub fn conv_transpose2d(
 ) -> Result<Tensor> {
     let g = conv_transpose_geometry(x, weight, spec)?;
     check_bias("conv_transpose2d", bias, g.c)?;
-    gather_gemm(
-        x,
-        weight,
-        bias,
-        g.input_grad_params()?,
-        1,
-        [g.n, g.c, g.h, g.w],
-    )
+    gather(x, weight, bias, &g, Side::InputGrad)
 }
 
 /// Gradient of conv_transpose2d with respect to its input (a plain conv2d).
@@ -401,14 +458,7 @@ pub fn conv_transpose2d_input_grad(
         grad_out,
         [g.n, g.c, g.h, g.w],
     )?;
-    gather_gemm(
-        grad_out,
-        weight,
-        None,
-        g.forward_params()?,
-        0,
-        [g.n, g.k, g.oh, g.ow],
-    )
+    gather(grad_out, weight, None, g, Side::Forward)
 }
 
 /// Gradient of conv_transpose2d with respect to its weight, [in, out, kh, kw].

@@ -2,6 +2,7 @@
 //! batched 2-D transpose.
 
 use crate::error::{shape_err, Result};
+use crate::ops::conv2d::subgroup_matmul;
 use crate::ops::{dim, launch, per_element};
 use crate::shaders;
 use crate::tensor::{DType, Tensor};
@@ -96,6 +97,9 @@ pub fn matmul(
     } else {
         b.clone()
     };
+    if let Some(c) = subgroup_matmul(&a, &b, bias)? {
+        return Ok(c);
+    }
     let gpu = a.gpu();
     let out = Tensor::empty(gpu, op, &[m, n], DType::F32)?;
     let params = Params {

@@ -5,6 +5,7 @@
 pub mod batch_norm;
 pub mod channels;
 pub mod conv2d;
+mod conv2d_subgroup;
 pub mod elementwise;
 pub mod matmul;
 pub mod reduce;
