@@ -13,7 +13,10 @@
 //! ```
 
 pub mod autograd;
+pub mod data;
 pub mod error;
+pub mod eval;
+pub mod geometry;
 pub mod gpu;
 pub mod ops;
 pub mod shaders;

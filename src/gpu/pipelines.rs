@@ -26,10 +26,13 @@ struct Module {
     bindings: HashMap<String, Vec<u32>>,
 }
 
+/// (shader, entry point, override constants by name and bit pattern)
+type PipelineKey = (&'static str, &'static str, Vec<(&'static str, u64)>);
+
 #[derive(Default)]
 pub struct PipelineCache {
     modules: HashMap<&'static str, Module>,
-    pipelines: HashMap<(&'static str, &'static str, Vec<(&'static str, u64)>), Arc<Pipeline>>,
+    pipelines: HashMap<PipelineKey, Arc<Pipeline>>,
 }
 
 /// Parses and validates a shader with naga; returns the bindings used per entry point.
