@@ -192,6 +192,10 @@ fn weight_grad(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) 
     let pixels = p.batch * p.grid_h * p.grid_w;
     let start = split * p.split_len;
     let end = min(start + p.split_len, pixels);
+    // a subgroup with no real rows has nothing to add (subgroupAll keeps the exit uniform)
+    if subgroupAll(r0 >= p.real_rows) {
+        return;
+    }
     let t0 = table[min(r0, p.rows - 1u)];
     let t1 = table[min(r0 + 1u, p.rows - 1u)];
     let t2 = table[min(r0 + 2u, p.rows - 1u)];

@@ -244,9 +244,9 @@ pub(crate) fn weight_grad(x: &Tensor, grad_out: &Tensor, g: &ConvGeometry) -> Re
     let pixels = g.n * g.oh * g.ow;
     let row_groups = rows.div_ceil(PIX * WORKGROUP);
     let k_blocks = g.k.div_ceil(COLS);
-    // enough lanes for the device; splits long enough to amortise the partial sums
-    let lanes = row_groups * WORKGROUP * k_blocks;
-    let splits = (8192 / lanes).clamp(1, pixels.div_ceil(512).max(1));
+    // enough busy lanes for the device; splits long enough to amortise the partial sums
+    let lanes = g.c * g.kh * g.kw * k_blocks / PIX;
+    let splits = (8192 / lanes.max(1)).clamp(1, pixels.div_ceil(512).max(1));
     let split_len = pixels.div_ceil(splits).next_multiple_of(LANES);
     let splits = pixels.div_ceil(split_len);
     let params = Params {
