@@ -42,10 +42,10 @@ fn dataset() -> (std::path::PathBuf, Vec<[f64; 3]>) {
     };
     for im_id in 0..IMAGES {
         let rgb = photo(im_id as u64);
-        let pose = Pose {
-            r: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
-            t: [20.0, -10.0, 700.0],
-        };
+        let pose = Pose::from_bop(
+            &[1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0],
+            &[20.0, -10.0, 700.0],
+        );
         let annotations = vec![FrameAnnotation {
             obj_id: 1,
             pose,

@@ -4,38 +4,8 @@
 /// A row-major 3x3 matrix.
 pub type Mat3 = [[f64; 3]; 3];
 
-/// A rigid model-to-camera transform (BOP's cam_R_m2c, cam_t_m2c in mm).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Pose {
-    /// Rotation, row-major.
-    pub r: Mat3,
-    /// Translation in millimetres.
-    pub t: [f64; 3],
-}
-
-impl Pose {
-    /// Rotation and translation from BOP's flat row-major lists.
-    pub fn from_bop(r: [f64; 9], t: [f64; 3]) -> Self {
-        Self {
-            r: [[r[0], r[1], r[2]], [r[3], r[4], r[5]], [r[6], r[7], r[8]]],
-            t,
-        }
-    }
-
-    /// The rotation as BOP's flat row-major list.
-    pub fn r_flat(&self) -> [f64; 9] {
-        let r = self.r;
-        [
-            r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2],
-        ]
-    }
-
-    /// A model point in camera coordinates.
-    pub fn apply(&self, p: [f64; 3]) -> [f64; 3] {
-        let r = self.r;
-        [0, 1, 2].map(|i| r[i][0] * p[0] + r[i][1] * p[1] + r[i][2] * p[2] + self.t[i])
-    }
-}
+/// The model-to-camera transform of the geometry layer (BOP's cam_R_m2c, cam_t_m2c in mm).
+pub use crate::geometry::Pose;
 
 /// Flattens K row-major, as BOP's cam_K.
 pub fn k_flat(k: &Mat3) -> [f64; 9] {
@@ -49,8 +19,9 @@ pub fn k_from_flat(k: [f64; 9]) -> Mat3 {
     [[k[0], k[1], k[2]], [k[3], k[4], k[5]], [k[6], k[7], k[8]]]
 }
 
-/// Projects a camera-frame point to pixel coordinates.
-pub fn project(k: &Mat3, p: [f64; 3]) -> [f64; 2] {
+/// Projects a model point under `pose` to pixel coordinates.
+pub fn project(k: &Mat3, pose: &Pose, model_point: [f64; 3]) -> [f64; 2] {
+    let p: [f64; 3] = pose.transform(&model_point.into()).into();
     let [x, y, z] = [0, 1, 2].map(|i| k[i][0] * p[0] + k[i][1] * p[1] + k[i][2] * p[2]);
     [x / z, y / z]
 }

@@ -7,10 +7,7 @@ pub const BOX_PADDING: f64 = 15.0;
 
 /// Projects model-frame landmarks (mm) into the image.
 pub fn project_landmarks(k: &Mat3, pose: &Pose, landmarks: &[[f64; 3]]) -> Vec<[f64; 2]> {
-    landmarks
-        .iter()
-        .map(|&p| project(k, pose.apply(p)))
-        .collect()
+    landmarks.iter().map(|&p| project(k, pose, p)).collect()
 }
 
 /// `[x1, y1, x2, y2]`: the landmarks' min / max, rounded, padded by

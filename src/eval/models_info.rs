@@ -3,7 +3,6 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// LINEMOD's object ids and names (3 and 7 are not evaluated).
@@ -58,34 +57,7 @@ pub enum ModelsInfoError {
     },
 }
 
-/// A continuous symmetry: rotation about `axis` through `offset` (model frame, mm).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ContinuousSymmetry {
-    /// Rotation axis.
-    pub axis: [f64; 3],
-    /// A point on the axis.
-    pub offset: [f64; 3],
-}
-
-/// One object's entry in `models_info.json`; other fields (extents) are ignored.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ModelInfo {
-    /// Largest distance between two model points, mm.
-    pub diameter: f64,
-    /// Discrete symmetries as 4x4 row-major transforms (16 floats, mm).
-    #[serde(default)]
-    pub symmetries_discrete: Vec<Vec<f64>>,
-    /// Continuous symmetries.
-    #[serde(default)]
-    pub symmetries_continuous: Vec<ContinuousSymmetry>,
-}
-
-impl ModelInfo {
-    /// Whether the object has any symmetry, so ADD(-S) uses ADD-S for it.
-    pub fn is_symmetric(&self) -> bool {
-        !self.symmetries_discrete.is_empty() || !self.symmetries_continuous.is_empty()
-    }
-}
+pub use crate::data::bop::{ContinuousSymmetry, ModelInfo};
 
 /// Parses the text of a `models_info.json`; `source` names it in errors.
 pub fn parse_models_info(

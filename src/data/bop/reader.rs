@@ -282,7 +282,7 @@ fn read_scene(scene_id: u32, dir: &Path) -> Result<Vec<ImageRecord>> {
             .map(|(gt_index, g)| Annotation {
                 gt_index,
                 obj_id: g.obj_id,
-                pose: Pose::from_bop(g.cam_r_m2c, g.cam_t_m2c),
+                pose: Pose::from_bop(&g.cam_r_m2c, &g.cam_t_m2c),
                 info: info.as_mut().and_then(Iterator::next),
             })
             .collect();

@@ -150,8 +150,8 @@ impl SceneWriter {
                 .iter()
                 .map(|a| GtEntry {
                     obj_id: a.obj_id,
-                    cam_r_m2c: a.pose.r_flat(),
-                    cam_t_m2c: a.pose.t,
+                    cam_r_m2c: a.pose.to_bop().0,
+                    cam_t_m2c: a.pose.to_bop().1,
                 })
                 .collect(),
             info: frame.annotations.iter().map(|a| a.info.clone()).collect(),

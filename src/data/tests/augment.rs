@@ -20,16 +20,7 @@ fn geometry_only() -> AugmentConfig {
 }
 
 fn sample_with_landmarks(image: RgbImage, landmarks_2d: Vec<[f64; 2]>) -> Sample {
-    let mut sample = Sample::new(
-        image,
-        LINEMOD_K,
-        Pose {
-            r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-            t: [0.0; 3],
-        },
-        &[],
-        1,
-    );
+    let mut sample = Sample::new(image, LINEMOD_K, Pose::identity(), &[], 1);
     sample.bbox =
         crate::data::landmarks::gt_box(&landmarks_2d, sample.image.width(), sample.image.height());
     sample.landmarks_2d = landmarks_2d;

@@ -37,10 +37,10 @@ fn miniature_dataset_reads_exactly() {
     assert_eq!((first.im_id, second.gt_index, second.obj_id), (0, 1, 2));
     assert_eq!(
         second.pose,
-        Pose {
-            r: [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
-            t: [10.5, -20.25, 800.0]
-        }
+        Pose::from_bop(
+            &[0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+            &[10.5, -20.25, 800.0]
+        )
     );
     let gt_info = second.info.as_ref().unwrap();
     assert_eq!(
@@ -200,10 +200,10 @@ fn written_dataset_reads_back() {
         (info.px_count_all, info.px_count_visib, info.visib_fract),
         (192, 96, 0.5)
     );
-    let pose = Pose {
-        r: [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]],
-        t: [1.5, -2.0, 700.25],
-    };
+    let pose = Pose::from_bop(
+        &[0.0, 0.0, 1.0, 0.0, 1.0, 0.0, -1.0, 0.0, 0.0],
+        &[1.5, -2.0, 700.25],
+    );
     let images = [noisy_image(32, 24, 1), noisy_image(32, 24, 2)];
     let (mask, visible) = (&mask, &visible);
     for (split, ext) in [("train_synt", "png"), ("test", "jpg")] {

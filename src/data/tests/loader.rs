@@ -11,10 +11,10 @@ fn small_dataset() -> std::path::PathBuf {
     let writer = BopWriter::create(&root).unwrap();
     let scene = writer.scene("train", 1, "png").unwrap();
     for im_id in 0..7 {
-        let pose = Pose {
-            r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-            t: [im_id as f64, 0.0, 1500.0],
-        };
+        let pose = Pose::new(
+            nalgebra::Matrix3::identity(),
+            nalgebra::Vector3::new(im_id as f64, 0.0, 1500.0),
+        );
         let info = GtInfo {
             bbox_obj: [0; 4],
             bbox_visib: [0; 4],
