@@ -9,6 +9,9 @@ pub enum Error {
          machine the Mesa lavapipe driver (Debian/Ubuntu: `apt-get install mesa-vulkan-drivers`)."
     )]
     NoAdapter(String),
+    /// The shared device failed to open earlier; the message says why.
+    #[error("{0}")]
+    Unavailable(String),
     #[error("GPU device request failed on adapter '{adapter}': {reason}")]
     Device { adapter: String, reason: String },
     #[error("{op}: {msg}")]

@@ -96,7 +96,7 @@ impl Gpu {
         SHARED
             .get_or_init(|| Gpu::new().map_err(|e| e.to_string()))
             .clone()
-            .map_err(Error::NoAdapter)
+            .map_err(Error::Unavailable)
     }
 
     pub fn info(&self) -> &DeviceInfo {
