@@ -28,6 +28,11 @@ pub enum Error {
     Readback(String),
     #[error("autograd: {0}")]
     Autograd(String),
+    #[error("{path}: {msg}")]
+    File {
+        path: std::path::PathBuf,
+        msg: String,
+    },
 }
 
 /// Result alias of the engine.

@@ -133,6 +133,19 @@ impl Tensor {
         )
     }
 
+    /// Overwrites the values in place (every view of the buffer sees them).
+    pub fn write_f32(&self, data: &[f32]) -> Result<()> {
+        self.expect_dtype("write_f32", DType::F32)?;
+        if data.len() != self.numel() {
+            return shape_err(
+                "write_f32",
+                format!("{} values for shape {:?}", data.len(), self.shape),
+            );
+        }
+        self.gpu.write(self.buffer(), bytemuck::cast_slice(data));
+        Ok(())
+    }
+
     /// A tensor of one value, filled on the device.
     pub fn full(gpu: &Gpu, shape: &[usize], value: f32) -> Result<Tensor> {
         let t = Self::empty(gpu, "full", shape, DType::F32)?;

@@ -324,13 +324,18 @@ impl Gpu {
     /// Uploads host bytes into a new pooled buffer, in stream order.
     pub fn upload(&self, op: &'static str, bytes: &[u8]) -> Result<PooledBuffer> {
         let buffer = self.alloc(op, bytes.len() as u64)?;
-        // write_buffer lands before the next submission's commands, and a pooled
-        // buffer may still be read by recorded work: submit that work first.
+        self.write(buffer.buffer(), bytes);
+        Ok(buffer)
+    }
+
+    /// Overwrites the start of `buffer` with host bytes, in stream order.
+    pub fn write(&self, buffer: &wgpu::Buffer, bytes: &[u8]) {
+        // write_buffer lands before the next submission's commands, and the
+        // buffer may still be used by recorded work: submit that work first.
         self.flush();
         let mut data = bytes.to_vec();
         data.resize(data.len().next_multiple_of(4), 0);
-        self.0.queue.write_buffer(buffer.buffer(), 0, &data);
-        Ok(buffer)
+        self.0.queue.write_buffer(buffer, 0, &data);
     }
 
     /// A multi-line description for `rope-gpu info`.
