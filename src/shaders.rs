@@ -30,4 +30,5 @@ shaders! {
     CONV2D_SUBGROUP = "conv2d_subgroup", true;
     RESIZE = "resize";
     BATCH_NORM = "batch_norm";
+    RENDER = "render";
 }

@@ -12,6 +12,7 @@ pub mod landmarks;
 pub mod loader;
 pub mod mesh;
 pub mod oba;
+pub mod render;
 pub mod sample;
 pub mod targets;
 

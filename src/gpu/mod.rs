@@ -123,6 +123,10 @@ impl Gpu {
         Ok(buffer)
     }
 
+    pub fn queue(&self) -> &wgpu::Queue {
+        &self.0.queue
+    }
+
     pub fn device(&self) -> &wgpu::Device {
         &self.0.device
     }
