@@ -129,5 +129,49 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
+/// Rendering alone (GPU raster + readback), no image encoding: images/s.
+fn render(c: &mut Criterion) {
+    use rope_gpu::data::render::{GpuMesh, Instance, Light, Renderer, View};
+    let gpu = rope_gpu::Gpu::shared().expect("a Vulkan adapter");
+    let renderer = Renderer::new(&gpu).unwrap();
+    let object = builtin("mug").unwrap();
+    let mesh = GpuMesh::new(&gpu, &object.mesh);
+    let view = View {
+        k: LINEMOD_K,
+        width: 640,
+        height: 480,
+        near: 10.0,
+        far: 3000.0,
+    };
+    let light = Light {
+        direction: [0.3, -0.4, -1.0],
+        ambient: 0.3,
+    };
+    let pose = Pose::new(
+        nalgebra::Matrix3::identity(),
+        nalgebra::Vector3::new(10.0, -5.0, 700.0),
+    );
+    let mut g = c.benchmark_group("render");
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("640x480 mug (images/s)", |b| {
+        b.iter(|| {
+            black_box(
+                renderer
+                    .render(
+                        &view,
+                        &light,
+                        &[Instance {
+                            mesh: &mesh,
+                            pose,
+                            id: 1,
+                        }],
+                    )
+                    .unwrap(),
+            )
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench, render);
 criterion_main!(benches);

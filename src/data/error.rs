@@ -40,6 +40,9 @@ pub enum DataError {
     /// The data worker threads could not be started.
     #[error("cannot start the data worker threads: {0}")]
     Workers(#[from] rayon::ThreadPoolBuildError),
+    /// The GPU (renderer) failed.
+    #[error(transparent)]
+    Gpu(#[from] crate::error::Error),
 }
 
 /// Result with [`DataError`].

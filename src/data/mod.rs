@@ -14,6 +14,7 @@ pub mod mesh;
 pub mod oba;
 pub mod render;
 pub mod sample;
+pub mod synth;
 pub mod targets;
 
 #[cfg(test)]

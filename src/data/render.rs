@@ -159,6 +159,10 @@ impl Renderer {
         })
     }
 
+    pub fn gpu(&self) -> &Gpu {
+        &self.gpu
+    }
+
     /// Renders the instances (nearest surface wins) into a view.
     pub fn render(&self, view: &View, light: &Light, instances: &[Instance]) -> Result<Rendering> {
         let device = self.gpu.device();
