@@ -135,7 +135,7 @@ fn render(c: &mut Criterion) {
     let gpu = rope_gpu::Gpu::shared().expect("a Vulkan adapter");
     let renderer = Renderer::new(&gpu).unwrap();
     let object = builtin("mug").unwrap();
-    let mesh = GpuMesh::new(&gpu, &object.mesh);
+    let mesh = GpuMesh::new(&gpu, &object.mesh).unwrap();
     let view = View {
         k: LINEMOD_K,
         width: 640,
@@ -146,6 +146,8 @@ fn render(c: &mut Criterion) {
     let light = Light {
         direction: [0.3, -0.4, -1.0],
         ambient: 0.3,
+        specular: 0.2,
+        shininess: 20.0,
     };
     let pose = Pose::new(
         nalgebra::Matrix3::identity(),

@@ -1,8 +1,9 @@
 // Rasterises meshes for the synthetic renderer with OpenCV / BOP's camera: a
 // model point p maps to K (R p + t), and pixel i is centred at coordinate i,
-// which is framebuffer coordinate i + 0.5. Colour: vertex colour times
-// ambient + diffuse (Lambert) light; a second target records which instance
-// covers each pixel (0 = none), for visibility masks.
+// which is framebuffer coordinate i + 0.5. Colour: the texture (or the vertex
+// colour) times ambient + diffuse (Lambert) light, plus an optional specular
+// (Blinn-Phong) highlight; a second target records which instance covers each
+// pixel (0 = none), for visibility masks.
 
 struct Instance {
     // rotation rows with the translation in w (mm)
@@ -17,20 +18,29 @@ struct Instance {
     light: vec4<f32>,
     skew: f32,
     id: u32,
+    // 1: colour from the texture, 0: from the vertices
+    textured: u32,
+    specular: f32,
+    shininess: f32,
 }
 
 @group(0) @binding(0) var<uniform> inst: Instance;
+@group(0) @binding(1) var texture: texture_2d<f32>;
+@group(0) @binding(2) var texture_sampler: sampler;
 
 struct VertexIn {
     @location(0) position: vec3<f32>,
     @location(1) normal: vec3<f32>,
     @location(2) color: vec3<f32>,
+    @location(3) uv: vec2<f32>,
 }
 
 struct VertexOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) normal: vec3<f32>,
     @location(1) color: vec3<f32>,
+    @location(2) uv: vec2<f32>,
+    @location(3) camera: vec3<f32>,
 }
 
 fn to_camera(p: vec3<f32>, w: f32) -> vec3<f32> {
@@ -57,6 +67,8 @@ fn vs(v: VertexIn) -> VertexOut {
     );
     out.normal = to_camera(v.normal, 0.0);
     out.color = v.color;
+    out.uv = v.uv;
+    out.camera = c;
     return out;
 }
 
@@ -71,8 +83,13 @@ fn fs(f: VertexOut) -> FragmentOut {
     let ambient = inst.light.w;
     // two-sided: a face seen from behind is lit like its front
     let diffuse = abs(dot(n, inst.light.xyz));
+    // texture coordinates have v up (OBJ / PLY), images have row 0 on top
+    let texel = textureSample(texture, texture_sampler, vec2<f32>(f.uv.x, 1.0 - f.uv.y)).rgb;
+    let albedo = select(f.color, texel, inst.textured == 1u);
+    let half_vector = normalize(inst.light.xyz - normalize(f.camera));
+    let highlight = inst.specular * pow(abs(dot(n, half_vector)), inst.shininess);
     var out: FragmentOut;
-    out.color = vec4<f32>(f.color * (ambient + (1.0 - ambient) * diffuse), 1.0);
+    out.color = vec4<f32>(min(albedo * (ambient + (1.0 - ambient) * diffuse) + highlight, vec3<f32>(1.0)), 1.0);
     out.id = inst.id;
     return out;
 }

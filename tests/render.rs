@@ -18,6 +18,8 @@ const VIEW: View = View {
 const LIGHT: Light = Light {
     direction: [0.3, -0.5, -1.0],
     ambient: 0.3,
+    specular: 0.0,
+    shininess: 1.0,
 };
 
 #[test]
@@ -34,7 +36,7 @@ fn every_projected_vertex_lies_on_the_silhouette() {
             Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(Vector3::from(axis)), angle)
                 .into_inner();
         let pose = Pose::new(rotation, Vector3::from(t));
-        let mesh = GpuMesh::new(&gpu, &object.mesh);
+        let mesh = GpuMesh::new(&gpu, &object.mesh).unwrap();
         let r = renderer
             .render(
                 &VIEW,
@@ -95,7 +97,7 @@ fn a_fronto_parallel_disk_is_centred_on_its_projected_centre() {
         disk.faces
             .push([0, 1 + i as u32, 1 + ((i + 1) % sides) as u32]);
     }
-    let mesh = GpuMesh::new(&gpu, &disk);
+    let mesh = GpuMesh::new(&gpu, &disk).unwrap();
     for t in [
         [0.0, 0.0, 600.0],
         [31.7, -22.3, 650.0],
@@ -136,7 +138,7 @@ fn the_nearer_instance_hides_the_farther_one() {
     let gpu = Gpu::shared().unwrap();
     let renderer = Renderer::new(&gpu).unwrap();
     let object = builtin("vase").unwrap();
-    let mesh = GpuMesh::new(&gpu, &object.mesh);
+    let mesh = GpuMesh::new(&gpu, &object.mesh).unwrap();
     let far = Pose::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 900.0));
     let near = Pose::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 500.0));
     let r = renderer
@@ -162,4 +164,53 @@ fn the_nearer_instance_hides_the_farther_one() {
     assert!(renderer
         .render(&View { width: 0, ..VIEW }, &LIGHT, &[])
         .is_err());
+}
+
+/// A textured OBJ renders its texture (v up in texture coordinates, row 0 on top in the image).
+#[test]
+fn textured_meshes_show_their_texture() {
+    let gpu = Gpu::shared().unwrap();
+    let renderer = Renderer::new(&gpu).unwrap();
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/data/fixtures/obj/quad.obj");
+    let quad = Mesh::load(&path).unwrap();
+    let mesh = GpuMesh::new(&gpu, &quad).unwrap();
+    let pose = Pose::new(Matrix3::identity(), Vector3::new(-50.0, -25.0, 300.0));
+    let flat = Light {
+        ambient: 1.0,
+        ..LIGHT
+    };
+    let r = renderer
+        .render(
+            &VIEW,
+            &flat,
+            &[Instance {
+                mesh: &mesh,
+                pose,
+                id: 1,
+            }],
+        )
+        .unwrap();
+    // the 2x2 texture: rows (10,20,30) (40,50,60) / (70,80,90) (100,110,120); texel centres at uv 0.25 / 0.75
+    for (point, want) in [
+        ([25.0, 12.5, 0.0], [70, 80, 90]),
+        ([75.0, 37.5, 0.0], [40, 50, 60]),
+        ([75.0, 12.5, 0.0], [100, 110, 120]),
+    ] {
+        let [u, v] = project(&VIEW.k, &pose, point);
+        let got = r.rgb.get_pixel(u.round() as u32, v.round() as u32).0;
+        assert!(
+            got.iter()
+                .zip(want)
+                .all(|(g, w)| (*g as i32 - w).abs() <= 3),
+            "at {point:?}: {got:?} vs {want:?}"
+        );
+    }
+    let mut broken = quad.clone();
+    broken.texture = Some(path.with_file_name("missing.png"));
+    let e = GpuMesh::new(&gpu, &broken)
+        .err()
+        .expect("a missing texture")
+        .to_string();
+    assert!(e.contains("missing.png"), "{e}");
 }

@@ -4,6 +4,7 @@ use std::process::Command;
 
 use rope_gpu::data::bop::{BopDataset, Filter};
 use rope_gpu::data::builtin::builtin;
+use rope_gpu::data::camera::project;
 use rope_gpu::data::synth::{synthesize, Background, SynthConfig, SynthObject};
 use rope_gpu::Gpu;
 
@@ -43,6 +44,32 @@ fn a_synthetic_dataset_reads_back_with_its_poses_masks_and_occlusion() {
     let test = data.split("test", &Filter::default()).unwrap();
     assert_eq!((train.images.len(), test.images.len()), (4, 5));
     for image in &train.images {
+        // render -> write -> read: the model's vertices, projected with the GT
+        // pose read back, fall on the mask read back
+        let mask = image.load_mask(0, false).unwrap();
+        let pose = image.annotations[0].pose;
+        let on_mask = object
+            .mesh
+            .positions
+            .iter()
+            .filter(|p| {
+                let [u, v] = project(&image.k, &pose, p.map(f64::from));
+                let (x, y) = (u.round() as i64, v.round() as i64);
+                (-1..=1).any(|dy: i64| {
+                    (-1..=1).any(|dx: i64| {
+                        let (px, py) = (x + dx, y + dy);
+                        (0..640).contains(&px)
+                            && (0..480).contains(&py)
+                            && mask.get_pixel(px as u32, py as u32)[0] > 0
+                    })
+                })
+            })
+            .count();
+        assert!(
+            on_mask as f64 >= 0.99 * object.mesh.positions.len() as f64,
+            "{on_mask} of {} vertices on the mask",
+            object.mesh.positions.len()
+        );
         let info = image.annotations[0].info.as_ref().unwrap();
         assert!(
             info.visib_fract > 0.999,

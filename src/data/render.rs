@@ -13,20 +13,23 @@ use crate::shaders;
 const COLOR: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const IDS: wgpu::TextureFormat = wgpu::TextureFormat::R8Uint;
 const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-/// position, normal, colour
-const VERTEX_FLOATS: usize = 9;
+/// position, normal, colour, texture coordinate
+const VERTEX_FLOATS: usize = 11;
 
 /// A mesh uploaded for rendering.
 pub struct GpuMesh {
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
     index_count: u32,
+    /// The mesh's texture; a 1x1 white one when it has none.
+    texture: wgpu::TextureView,
+    textured: bool,
 }
 
 impl GpuMesh {
-    /// Uploads positions, normals (computed when the mesh has none) and
-    /// vertex colours (mid grey when it has none).
-    pub fn new(gpu: &Gpu, mesh: &Mesh) -> GpuMesh {
+    /// Uploads positions, normals (computed when the mesh has none), vertex
+    /// colours (mid grey when it has none) and the texture the mesh names.
+    pub fn new(gpu: &Gpu, mesh: &Mesh) -> Result<GpuMesh> {
         let mut mesh = mesh.clone();
         if mesh.normals.is_none() {
             mesh.compute_normals();
@@ -38,7 +41,22 @@ impl GpuMesh {
             data.extend_from_slice(p);
             data.extend_from_slice(&normals.get(i).copied().unwrap_or([0.0, 0.0, 1.0]));
             data.extend(color.map(|c| c as f32 / 255.0));
+            data.extend_from_slice(&mesh.uvs.as_ref().map_or([0.0; 2], |uv| uv[i]));
         }
+        let image = match (&mesh.texture, &mesh.uvs) {
+            (Some(path), Some(_)) => Some(
+                image::open(path)
+                    .map_err(|e| Error::File {
+                        path: path.clone(),
+                        msg: format!("texture: {e}"),
+                    })?
+                    .to_rgba8(),
+            ),
+            _ => None,
+        };
+        let textured = image.is_some();
+        let image =
+            image.unwrap_or_else(|| image::RgbaImage::from_pixel(1, 1, image::Rgba([255; 4])));
         let indices: Vec<u32> = mesh.faces.iter().flatten().copied().collect();
         let init = |contents: &[u8], usage| {
             wgpu::util::DeviceExt::create_buffer_init(
@@ -50,11 +68,33 @@ impl GpuMesh {
                 },
             )
         };
-        GpuMesh {
+        let texture = wgpu::util::DeviceExt::create_texture_with_data(
+            gpu.device(),
+            gpu.queue(),
+            &wgpu::TextureDescriptor {
+                label: Some("mesh texture"),
+                size: wgpu::Extent3d {
+                    width: image.width(),
+                    height: image.height(),
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: wgpu::TextureFormat::Rgba8Unorm,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                view_formats: &[],
+            },
+            wgpu::util::TextureDataOrder::LayerMajor,
+            image.as_raw(),
+        );
+        Ok(GpuMesh {
             vertices: init(bytemuck::cast_slice(&data), wgpu::BufferUsages::VERTEX),
             indices: init(bytemuck::cast_slice(&indices), wgpu::BufferUsages::INDEX),
             index_count: indices.len() as u32,
-        }
+            texture: texture.create_view(&Default::default()),
+            textured,
+        })
     }
 }
 
@@ -76,11 +116,14 @@ pub struct View {
     pub far: f32,
 }
 
-/// Directional light in the camera frame (towards the light) and ambient share.
+/// Directional light in the camera frame (towards the light), ambient share,
+/// and a Blinn-Phong highlight (`specular` 0 for none).
 #[derive(Clone, Copy, Debug)]
 pub struct Light {
     pub direction: [f32; 3],
     pub ambient: f32,
+    pub specular: f32,
+    pub shininess: f32,
 }
 
 /// A rendered image: colour (black where nothing is) and the visible instance id per pixel.
@@ -98,13 +141,17 @@ struct InstanceUniform {
     light: [f32; 4],
     skew: f32,
     id: u32,
-    _pad: [u32; 2],
+    textured: u32,
+    specular: f32,
+    shininess: f32,
+    _pad: [u32; 3],
 }
 
 /// The render pipeline, made once.
 pub struct Renderer {
     gpu: Gpu,
     pipeline: wgpu::RenderPipeline,
+    sampler: wgpu::Sampler,
 }
 
 impl Renderer {
@@ -115,7 +162,7 @@ impl Renderer {
             label: Some(shaders::RENDER.name),
             source: wgpu::ShaderSource::Wgsl(shaders::RENDER.source.into()),
         });
-        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3];
+        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Float32x2];
         let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("render"),
             layout: None,
@@ -153,9 +200,17 @@ impl Renderer {
                 msg: e.to_string(),
             });
         }
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            address_mode_u: wgpu::AddressMode::Repeat,
+            address_mode_v: wgpu::AddressMode::Repeat,
+            ..Default::default()
+        });
         Ok(Renderer {
             gpu: gpu.clone(),
             pipeline,
+            sampler,
         })
     }
 
@@ -275,7 +330,10 @@ impl Renderer {
             light: [lx / norm, ly / norm, lz / norm, light.ambient],
             skew: k[0][1] as f32,
             id: inst.id as u32,
-            _pad: [0; 2],
+            textured: inst.mesh.textured as u32,
+            specular: light.specular,
+            shininess: light.shininess.max(1.0),
+            _pad: [0; 3],
         };
         let device = self.gpu.device();
         let buffer = wgpu::util::DeviceExt::create_buffer_init(
@@ -289,10 +347,20 @@ impl Renderer {
         device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: None,
             layout: &self.pipeline.get_bind_group_layout(0),
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: buffer.as_entire_binding(),
-            }],
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: buffer.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::TextureView(&inst.mesh.texture),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: wgpu::BindingResource::Sampler(&self.sampler),
+                },
+            ],
         })
     }
 

@@ -184,10 +184,13 @@ pub fn synthesize(gpu: &Gpu, object: &SynthObject, out: &Path, cfg: &SynthConfig
         Background::Folder(dir) => list_images(dir)?,
         _ => Vec::new(),
     };
-    let target = GpuMesh::new(gpu, object.mesh);
+    let target = GpuMesh::new(gpu, object.mesh)?;
     // occluders: boxes and the other built-in objects
     let others: Vec<Mesh> = builtins().into_iter().map(|b| b.mesh).collect();
-    let others: Vec<GpuMesh> = others.iter().map(|m| GpuMesh::new(gpu, m)).collect();
+    let others = others
+        .iter()
+        .map(|m| GpuMesh::new(gpu, m))
+        .collect::<crate::error::Result<Vec<_>>>()?;
     let view = View {
         k: cfg.k,
         width: cfg.width,
@@ -208,6 +211,12 @@ pub fn synthesize(gpu: &Gpu, object: &SynthObject, out: &Path, cfg: &SynthConfig
                 let light = Light {
                     direction: [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), -1.0],
                     ambient: rng.gen_range(0.2..0.5),
+                    specular: if rng.gen_bool(0.5) {
+                        rng.gen_range(0.0..0.4)
+                    } else {
+                        0.0
+                    },
+                    shininess: rng.gen_range(5.0..50.0),
                 };
                 let pose = sample_pose(&mut rng, cfg, radius);
                 let alone = renderer.render(
@@ -319,7 +328,7 @@ fn occluded(
                     &cuboid(size, std::array::from_fn(|_| rng.gen())),
                 )
             })
-            .collect();
+            .collect::<crate::error::Result<_>>()?;
         let mut meshes: Vec<&GpuMesh> = boxes.iter().collect();
         if rng.gen_bool(0.5) {
             meshes.push(&others[rng.gen_range(0..others.len())]);
