@@ -5,6 +5,7 @@
 
 mod autograd;
 mod batch_norm;
+mod bicubic;
 mod channels;
 mod common;
 mod conv;
@@ -12,4 +13,5 @@ mod elementwise;
 mod golden;
 mod matmul;
 mod resize;
+mod roi_align;
 mod runtime;

@@ -30,4 +30,6 @@ shaders! {
     CONV2D_SUBGROUP = "conv2d_subgroup", true;
     RESIZE = "resize";
     BATCH_NORM = "batch_norm";
+    ROI_ALIGN = "roi_align";
+    BICUBIC = "bicubic";
 }

@@ -12,6 +12,7 @@ mod linear;
 mod norm;
 mod reduce;
 mod resize;
+mod roi_align;
 mod shape;
 mod var;
 

@@ -3,6 +3,7 @@
 //! `autograd` wraps them into differentiable ones.
 
 pub mod batch_norm;
+pub mod bicubic;
 pub mod channels;
 pub mod conv2d;
 mod conv2d_subgroup;
@@ -10,6 +11,7 @@ pub mod elementwise;
 pub mod matmul;
 pub mod reduce;
 pub mod resize;
+pub mod roi_align;
 
 use crate::error::Result;
 use crate::gpu::{Binding, Dispatch, Gpu, WORKGROUP};

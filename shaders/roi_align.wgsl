@@ -1,0 +1,199 @@
+// RoIAlign with torchvision (0.7+) semantics over [N, C, H, W] features and
+// [R, 5] boxes (batch_index, x1, y1, x2, y2) to [R, C, ph, pw].
+//
+// The backward pass is a deterministic gather, not a scatter with float
+// atomics: one invocation per feature element walks every RoI of its image,
+// bounds the sample indices whose bilinear taps can reach its pixel, and
+// re-evaluates exactly the forward's taps for them. The sum order is fixed, so
+// gradients are bit-for-bit reproducible.
+//
+// Garbage boxes never read out of bounds: a non-finite box or a batch index
+// outside [0, N) gives a RoI with no samples (zeros), adaptive grids are capped
+// at MAX_GRID samples per bin axis, and every tap index is clamped as an integer.
+
+struct Params {
+    rois: u32,
+    channels: u32,
+    height: u32,
+    width: u32,
+    pooled_h: u32,
+    pooled_w: u32,
+    batch: u32,
+    // > 0: fixed samples per bin axis; 0: adaptive, ceil(roi size / pooled size)
+    sampling_ratio: u32,
+    aligned: u32,
+    spatial_scale: f32,
+}
+
+@group(0) @binding(0) var<uniform> p: Params;
+// forward: the features; backward: the output gradient
+@group(0) @binding(1) var<storage, read> src: array<f32>;
+@group(0) @binding(2) var<storage, read> boxes: array<f32>;
+@group(0) @binding(3) var<storage, read_write> dst: array<f32>;
+
+const MAX_GRID: u32 = 256u;
+
+fn linear_id(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
+    return gid.x + gid.y * groups.x * 256u;
+}
+
+struct Roi {
+    valid: bool,
+    image: u32,
+    start_y: f32,
+    start_x: f32,
+    bin_h: f32,
+    bin_w: f32,
+    grid_h: u32,
+    grid_w: u32,
+    count: f32,
+}
+
+// Checks the bit pattern: WGSL may assume NaN and infinity never occur, so a
+// float comparison cannot be trusted to catch them.
+fn finite(v: f32) -> bool {
+    return (bitcast<u32>(v) & 0x7f800000u) != 0x7f800000u;
+}
+
+fn grid_size(extent: f32, pooled: u32) -> u32 {
+    if p.sampling_ratio > 0u {
+        return p.sampling_ratio;
+    }
+    let g = ceil(extent / f32(pooled));
+    return select(0u, min(u32(min(g, f32(MAX_GRID))), MAX_GRID), g >= 1.0);
+}
+
+fn roi(r: u32) -> Roi {
+    let b = boxes[r * 5u];
+    let x1 = boxes[r * 5u + 1u];
+    let y1 = boxes[r * 5u + 2u];
+    let x2 = boxes[r * 5u + 3u];
+    let y2 = boxes[r * 5u + 4u];
+    // torchvision truncates the batch index toward zero
+    let valid = finite(b) && finite(x1) && finite(y1) && finite(x2) && finite(y2) && b > -1.0 && b < f32(p.batch);
+    let offset = select(0.0, 0.5, p.aligned != 0u);
+    let start_x = x1 * p.spatial_scale - offset;
+    let start_y = y1 * p.spatial_scale - offset;
+    var w = x2 * p.spatial_scale - offset - start_x;
+    var h = y2 * p.spatial_scale - offset - start_y;
+    if p.aligned == 0u {
+        w = max(w, 1.0);
+        h = max(h, 1.0);
+    }
+    let grid_h = grid_size(h, p.pooled_h);
+    let grid_w = grid_size(w, p.pooled_w);
+    return Roi(valid, min(u32(max(b, 0.0)), p.batch - 1u), start_y, start_x, h / f32(p.pooled_h), w / f32(p.pooled_w), grid_h, grid_w, f32(max(grid_h * grid_w, 1u)));
+}
+
+// Position of sample `i` of bin `bin` along one axis, in torchvision's order of operations.
+fn sample_at(start: f32, bin_size: f32, grid: u32, bin: u32, i: u32) -> f32 {
+    return start + f32(bin) * bin_size + (f32(i) + 0.5) * bin_size / f32(grid);
+}
+
+struct Taps {
+    lo: u32,
+    hi: u32,
+    w_lo: f32,
+    w_hi: f32,
+}
+
+// torchvision's bilinear_interpolate along one axis: no weight outside
+// [-1, extent], clamped to the edge cells inside it.
+fn taps(v: f32, extent: u32) -> Taps {
+    if !finite(v) || v < -1.0 || v > f32(extent) {
+        return Taps(0u, 0u, 0.0, 0.0);
+    }
+    var c = max(v, 0.0);
+    var lo = min(u32(c), extent - 1u);
+    var hi = lo + 1u;
+    if lo >= extent - 1u {
+        hi = lo;
+        c = f32(lo);
+    }
+    let l = c - f32(lo);
+    return Taps(lo, hi, 1.0 - l, l);
+}
+
+fn weight_at(t: Taps, cell: u32) -> f32 {
+    return select(0.0, t.w_lo, t.lo == cell) + select(0.0, t.w_hi, t.hi == cell);
+}
+
+@compute @workgroup_size(256)
+fn forward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = linear_id(gid, groups);
+    if i >= p.rois * p.channels * p.pooled_h * p.pooled_w {
+        return;
+    }
+    let bx = i % p.pooled_w;
+    let by = (i / p.pooled_w) % p.pooled_h;
+    let c = (i / (p.pooled_w * p.pooled_h)) % p.channels;
+    let q = roi(i / (p.pooled_w * p.pooled_h * p.channels));
+    var acc = 0.0;
+    if q.valid {
+        let plane = (q.image * p.channels + c) * p.height;
+        for (var iy = 0u; iy < q.grid_h; iy++) {
+            let ty = taps(sample_at(q.start_y, q.bin_h, q.grid_h, by, iy), p.height);
+            let top = (plane + ty.lo) * p.width;
+            let bottom = (plane + ty.hi) * p.width;
+            for (var ix = 0u; ix < q.grid_w; ix++) {
+                let tx = taps(sample_at(q.start_x, q.bin_w, q.grid_w, bx, ix), p.width);
+                acc += ty.w_lo * tx.w_lo * src[top + tx.lo] + ty.w_lo * tx.w_hi * src[top + tx.hi]
+                    + ty.w_hi * tx.w_lo * src[bottom + tx.lo] + ty.w_hi * tx.w_hi * src[bottom + tx.hi];
+            }
+        }
+    }
+    dst[i] = acc / q.count;
+}
+
+// The samples (bin * grid + i, over all bins of one axis) that can reach
+// `cell`: those at positions within [cell - 1, cell + 1], widened by one sample
+// against rounding; everything when the step is zero or not finite.
+fn reach(cell: u32, start: f32, bin_size: f32, grid: u32, pooled: u32) -> vec2<u32> {
+    let total = pooled * grid;
+    let step = bin_size / f32(grid);
+    if total == 0u || !(abs(step) > 0.0) || !finite(step) {
+        return vec2<u32>(0u, total);
+    }
+    let a = (f32(cell) - 1.0 - start) / step - 0.5;
+    let b = (f32(cell) + 1.0 - start) / step - 0.5;
+    let lo = clamp(floor(min(a, b)) - 1.0, 0.0, f32(total));
+    let hi = clamp(ceil(max(a, b)) + 2.0, 0.0, f32(total));
+    return vec2<u32>(min(u32(lo), total), min(u32(hi), total));
+}
+
+@compute @workgroup_size(256)
+fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = linear_id(gid, groups);
+    if i >= p.batch * p.channels * p.height * p.width {
+        return;
+    }
+    let cx = i % p.width;
+    let cy = (i / p.width) % p.height;
+    let c = (i / (p.width * p.height)) % p.channels;
+    let image = i / (p.width * p.height * p.channels);
+    var acc = 0.0;
+    for (var r = 0u; r < p.rois; r++) {
+        let q = roi(r);
+        if !q.valid || q.image != image {
+            continue;
+        }
+        let ry = reach(cy, q.start_y, q.bin_h, q.grid_h, p.pooled_h);
+        let rx = reach(cx, q.start_x, q.bin_w, q.grid_w, p.pooled_w);
+        let plane = (r * p.channels + c) * p.pooled_h;
+        var sum = 0.0;
+        for (var ky = ry.x; ky < ry.y; ky++) {
+            let by = ky / q.grid_h;
+            let wy = weight_at(taps(sample_at(q.start_y, q.bin_h, q.grid_h, by, ky % q.grid_h), p.height), cy);
+            if wy == 0.0 {
+                continue;
+            }
+            for (var kx = rx.x; kx < rx.y; kx++) {
+                let bx = kx / q.grid_w;
+                let wx = weight_at(taps(sample_at(q.start_x, q.bin_w, q.grid_w, bx, kx % q.grid_w), p.width), cx);
+                sum += wy * wx * src[(plane + by) * p.pooled_w + bx];
+            }
+        }
+        acc += sum / q.count;
+    }
+    dst[i] = acc;
+}

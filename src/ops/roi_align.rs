@@ -1,0 +1,159 @@
+//! RoIAlign (torchvision 0.7+ semantics) from NCHW features and [R, 5] boxes
+//! (batch_index, x1, y1, x2, y2) to [R, C, ph, pw], and its gradient w.r.t. the
+//! features (a deterministic gather, see `shaders/roi_align.wgsl`).
+
+use crate::error::{shape_err, Result};
+use crate::ops::{dim, launch, per_element};
+use crate::shaders;
+use crate::tensor::{DType, Tensor};
+use crate::Gpu;
+
+/// Most samples per bin axis: the cap of adaptive grids in the kernel and the
+/// largest fixed `sampling_ratio` accepted.
+pub const MAX_SAMPLING_RATIO: usize = 256;
+
+/// torchvision's `roi_align` arguments.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RoiAlignSpec {
+    /// (ph, pw)
+    pub output: [usize; 2],
+    /// Box coordinates times this are feature-map coordinates (1/4 for ROPE).
+    pub spatial_scale: f32,
+    /// Samples per bin axis; <= 0: adaptive, ceil(roi size / output size).
+    pub sampling_ratio: i32,
+    /// Half-pixel offset and no minimum RoI size of 1.
+    pub aligned: bool,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Params {
+    rois: u32,
+    channels: u32,
+    height: u32,
+    width: u32,
+    pooled_h: u32,
+    pooled_w: u32,
+    batch: u32,
+    sampling_ratio: u32,
+    aligned: u32,
+    spatial_scale: f32,
+}
+
+fn params(
+    op: &'static str,
+    features: [usize; 4],
+    boxes: &Tensor,
+    spec: &RoiAlignSpec,
+) -> Result<Params> {
+    boxes.expect_dtype(op, DType::F32)?;
+    let rois = match boxes.shape() {
+        [r, 5] if *r > 0 => *r,
+        s => return shape_err(op, format!("boxes must be [R > 0, 5], got {s:?}")),
+    };
+    let [n, c, h, w] = features;
+    if features.contains(&0) || spec.output.contains(&0) {
+        return shape_err(
+            op,
+            format!("features {features:?}, output {:?}", spec.output),
+        );
+    }
+    if spec.sampling_ratio > MAX_SAMPLING_RATIO as i32 {
+        return shape_err(
+            op,
+            format!(
+                "sampling_ratio {} exceeds {MAX_SAMPLING_RATIO}",
+                spec.sampling_ratio
+            ),
+        );
+    }
+    if !spec.spatial_scale.is_finite() {
+        return shape_err(op, format!("spatial_scale {}", spec.spatial_scale));
+    }
+    Ok(Params {
+        rois: dim(op, rois)?,
+        channels: dim(op, c)?,
+        height: dim(op, h)?,
+        width: dim(op, w)?,
+        pooled_h: dim(op, spec.output[0])?,
+        pooled_w: dim(op, spec.output[1])?,
+        batch: dim(op, n)?,
+        sampling_ratio: spec.sampling_ratio.max(0) as u32,
+        aligned: spec.aligned as u32,
+        spatial_scale: spec.spatial_scale,
+    })
+}
+
+fn run(
+    entry: &'static str,
+    src: &Tensor,
+    boxes: &Tensor,
+    p: Params,
+    out_shape: [usize; 4],
+) -> Result<Tensor> {
+    src.expect_dtype(entry, DType::F32)?;
+    let out = Tensor::empty(src.gpu(), entry, &out_shape, DType::F32)?;
+    let count = out.numel();
+    launch(
+        src.gpu(),
+        &shaders::ROI_ALIGN,
+        entry,
+        &p,
+        &[src, boxes, &out],
+        per_element(src.gpu(), count)?,
+    )?;
+    Ok(out)
+}
+
+/// Pools every box of `boxes` ([R, 5] f32) from `features` ([N, C, H, W]) to
+/// [R, C, ph, pw]. Boxes the host did not check (see [`roi_boxes`]) are defined
+/// too: a non-finite box or a batch index outside [0, N) pools zeros.
+pub fn roi_align(features: &Tensor, boxes: &Tensor, spec: &RoiAlignSpec) -> Result<Tensor> {
+    let op = "roi_align";
+    let dims = features.dims4(op)?;
+    let p = params(op, dims, boxes, spec)?;
+    let out = [boxes.shape()[0], dims[1], spec.output[0], spec.output[1]];
+    run("forward", features, boxes, p, out)
+}
+
+/// Gradient of [`roi_align`] w.r.t. features of shape `features` ([N, C, H, W]).
+pub fn roi_align_backward(
+    grad: &Tensor,
+    boxes: &Tensor,
+    features: [usize; 4],
+    spec: &RoiAlignSpec,
+) -> Result<Tensor> {
+    let op = "roi_align_backward";
+    let p = params(op, features, boxes, spec)?;
+    let want = [
+        boxes.shape()[0],
+        features[1],
+        spec.output[0],
+        spec.output[1],
+    ];
+    if grad.shape() != want {
+        return shape_err(
+            op,
+            format!("gradient {:?}, expected {want:?}", grad.shape()),
+        );
+    }
+    run("backward", grad, boxes, p, features)
+}
+
+/// Uploads boxes (batch_index, x1, y1, x2, y2) after checking on the host what
+/// the kernel cannot report: finite values and integral batch indices in [0, batch).
+pub fn roi_boxes(gpu: &Gpu, boxes: &[[f32; 5]], batch: usize) -> Result<Tensor> {
+    let op = "roi_boxes";
+    for (r, b) in boxes.iter().enumerate() {
+        if b.iter().any(|v| !v.is_finite()) {
+            return shape_err(op, format!("box {r} {b:?} is not finite"));
+        }
+        if b[0] < 0.0 || b[0] >= batch as f32 || b[0].fract() != 0.0 {
+            return shape_err(
+                op,
+                format!("box {r}: batch index {} outside a batch of {batch}", b[0]),
+            );
+        }
+    }
+    Tensor::from_f32(gpu, boxes.as_flattened(), &[boxes.len(), 5])
+}
