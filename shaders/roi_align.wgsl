@@ -4,7 +4,7 @@
 // The backward pass is a deterministic gather, not a scatter with float
 // atomics: one invocation per feature element walks every RoI of its image,
 // bounds the sample indices whose bilinear taps can reach its pixel, and
-// re-evaluates exactly the forward's taps for them. The sum order is fixed, so
+// re-evaluates exactly the forward's taps for them (4 channels at a time). The sum order is fixed, so
 // gradients are bit-for-bit reproducible.
 //
 // Garbage boxes never read out of bounds: a non-finite box or a batch index
@@ -161,17 +161,23 @@ fn reach(cell: u32, start: f32, bin_size: f32, grid: u32, pooled: u32) -> vec2<u
     return vec2<u32>(min(u32(lo), total), min(u32(hi), total));
 }
 
+// One invocation per 4 channels of a feature pixel: the RoI geometry and the
+// bilinear weights, which all channels share, are the cost, not the loads.
 @compute @workgroup_size(256)
 fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = linear_id(gid, groups);
-    if i >= p.batch * p.channels * p.height * p.width {
+    let quads = (p.channels + 3u) / 4u;
+    if i >= p.batch * quads * p.height * p.width {
         return;
     }
     let cx = i % p.width;
     let cy = (i / p.width) % p.height;
-    let c = (i / (p.width * p.height)) % p.channels;
-    let image = i / (p.width * p.height * p.channels);
-    var acc = 0.0;
+    let c = ((i / (p.width * p.height)) % quads) * 4u;
+    let image = i / (p.width * p.height * quads);
+    // channels past the last one read the last one and are not written
+    let last = p.channels - 1u;
+    let channel = vec4<u32>(c, min(c + 1u, last), min(c + 2u, last), min(c + 3u, last));
+    var acc = vec4<f32>(0.0);
     for (var r = 0u; r < p.rois; r++) {
         let q = roi(r);
         if !q.valid || q.image != image {
@@ -179,21 +185,32 @@ fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
         }
         let ry = reach(cy, q.start_y, q.bin_h, q.grid_h, p.pooled_h);
         let rx = reach(cx, q.start_x, q.bin_w, q.grid_w, p.pooled_w);
-        let plane = (r * p.channels + c) * p.pooled_h;
-        var sum = 0.0;
+        let plane = (r * p.channels + channel) * p.pooled_h;
+        var sum = vec4<f32>(0.0);
         for (var ky = ry.x; ky < ry.y; ky++) {
             let by = ky / q.grid_h;
             let wy = weight_at(taps(sample_at(q.start_y, q.bin_h, q.grid_h, by, ky % q.grid_h), p.height), cy);
             if wy == 0.0 {
                 continue;
             }
+            let rows = (plane + by) * p.pooled_w;
             for (var kx = rx.x; kx < rx.y; kx++) {
                 let bx = kx / q.grid_w;
                 let wx = weight_at(taps(sample_at(q.start_x, q.bin_w, q.grid_w, bx, kx % q.grid_w), p.width), cx);
-                sum += wy * wx * src[(plane + by) * p.pooled_w + bx];
+                if wx == 0.0 {
+                    continue;
+                }
+                let o = rows + bx;
+                sum += wy * wx * vec4<f32>(src[o.x], src[o.y], src[o.z], src[o.w]);
             }
         }
         acc += sum / q.count;
     }
-    dst[i] = acc;
+    let pixel = cy * p.width + cx;
+    let plane_size = p.height * p.width;
+    for (var k = 0u; k < 4u; k++) {
+        if c + k < p.channels {
+            dst[(image * p.channels + c + k) * plane_size + pixel] = acc[k];
+        }
+    }
 }

@@ -90,17 +90,17 @@ fn run(
     boxes: &Tensor,
     p: Params,
     out_shape: [usize; 4],
+    invocations: usize,
 ) -> Result<Tensor> {
     src.expect_dtype(entry, DType::F32)?;
     let out = Tensor::empty(src.gpu(), entry, &out_shape, DType::F32)?;
-    let count = out.numel();
     launch(
         src.gpu(),
         &shaders::ROI_ALIGN,
         entry,
         &p,
         &[src, boxes, &out],
-        per_element(src.gpu(), count)?,
+        per_element(src.gpu(), invocations)?,
     )?;
     Ok(out)
 }
@@ -113,7 +113,7 @@ pub fn roi_align(features: &Tensor, boxes: &Tensor, spec: &RoiAlignSpec) -> Resu
     let dims = features.dims4(op)?;
     let p = params(op, dims, boxes, spec)?;
     let out = [boxes.shape()[0], dims[1], spec.output[0], spec.output[1]];
-    run("forward", features, boxes, p, out)
+    run("forward", features, boxes, p, out, out.iter().product())
 }
 
 /// Gradient of [`roi_align`] w.r.t. features of shape `features` ([N, C, H, W]).
@@ -137,7 +137,16 @@ pub fn roi_align_backward(
             format!("gradient {:?}, expected {want:?}", grad.shape()),
         );
     }
-    run("backward", grad, boxes, p, features)
+    // one invocation per 4 channels of a feature pixel
+    let [n, c, h, w] = features;
+    run(
+        "backward",
+        grad,
+        boxes,
+        p,
+        features,
+        n * c.div_ceil(4) * h * w,
+    )
 }
 
 /// Uploads boxes (batch_index, x1, y1, x2, y2) after checking on the host what
