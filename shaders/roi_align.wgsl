@@ -118,31 +118,56 @@ fn weight_at(t: Taps, cell: u32) -> f32 {
     return select(0.0, t.w_lo, t.lo == cell) + select(0.0, t.w_hi, t.hi == cell);
 }
 
+// The 4 channels of an invocation (a multiple of 4 and its next three):
+// those past the last channel repeat it and are not written.
+fn quad(first: u32) -> vec4<u32> {
+    let last = p.channels - 1u;
+    return vec4<u32>(first, min(first + 1u, last), min(first + 2u, last), min(first + 3u, last));
+}
+
+fn store(base: u32, first: u32, stride: u32, v: vec4<f32>) {
+    for (var k = 0u; k < 4u; k++) {
+        if first + k < p.channels {
+            dst[base + (first + k) * stride] = v[k];
+        }
+    }
+}
+
+// One invocation per bin and 4 channels (see the backward pass).
 @compute @workgroup_size(256)
 fn forward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = linear_id(gid, groups);
-    if i >= p.rois * p.channels * p.pooled_h * p.pooled_w {
+    let quads = (p.channels + 3u) / 4u;
+    if i >= p.rois * quads * p.pooled_h * p.pooled_w {
         return;
     }
     let bx = i % p.pooled_w;
     let by = (i / p.pooled_w) % p.pooled_h;
-    let c = (i / (p.pooled_w * p.pooled_h)) % p.channels;
-    let q = roi(i / (p.pooled_w * p.pooled_h * p.channels));
-    var acc = 0.0;
+    let c = ((i / (p.pooled_w * p.pooled_h)) % quads) * 4u;
+    let r = i / (p.pooled_w * p.pooled_h * quads);
+    let q = roi(r);
+    var acc = vec4<f32>(0.0);
     if q.valid {
-        let plane = (q.image * p.channels + c) * p.height;
+        let plane = (q.image * p.channels + quad(c)) * p.height;
         for (var iy = 0u; iy < q.grid_h; iy++) {
             let ty = taps(sample_at(q.start_y, q.bin_h, q.grid_h, by, iy), p.height);
             let top = (plane + ty.lo) * p.width;
             let bottom = (plane + ty.hi) * p.width;
             for (var ix = 0u; ix < q.grid_w; ix++) {
                 let tx = taps(sample_at(q.start_x, q.bin_w, q.grid_w, bx, ix), p.width);
-                acc += ty.w_lo * tx.w_lo * src[top + tx.lo] + ty.w_lo * tx.w_hi * src[top + tx.hi]
-                    + ty.w_hi * tx.w_lo * src[bottom + tx.lo] + ty.w_hi * tx.w_hi * src[bottom + tx.hi];
+                let tl = top + tx.lo;
+                let tr = top + tx.hi;
+                let bl = bottom + tx.lo;
+                let br = bottom + tx.hi;
+                acc += ty.w_lo * tx.w_lo * vec4<f32>(src[tl.x], src[tl.y], src[tl.z], src[tl.w])
+                    + ty.w_lo * tx.w_hi * vec4<f32>(src[tr.x], src[tr.y], src[tr.z], src[tr.w])
+                    + ty.w_hi * tx.w_lo * vec4<f32>(src[bl.x], src[bl.y], src[bl.z], src[bl.w])
+                    + ty.w_hi * tx.w_hi * vec4<f32>(src[br.x], src[br.y], src[br.z], src[br.w]);
             }
         }
     }
-    dst[i] = acc / q.count;
+    let bins = p.pooled_h * p.pooled_w;
+    store(r * p.channels * bins + by * p.pooled_w + bx, c, bins, acc / q.count);
 }
 
 // The samples (bin * grid + i, over all bins of one axis) that can reach
@@ -161,8 +186,8 @@ fn reach(cell: u32, start: f32, bin_size: f32, grid: u32, pooled: u32) -> vec2<u
     return vec2<u32>(min(u32(lo), total), min(u32(hi), total));
 }
 
-// One invocation per 4 channels of a feature pixel: the RoI geometry and the
-// bilinear weights, which all channels share, are the cost, not the loads.
+// One invocation per feature pixel and 4 channels: the RoI geometry and the
+// bilinear weights, which all channels share, cost more than the loads.
 @compute @workgroup_size(256)
 fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = linear_id(gid, groups);
@@ -174,9 +199,6 @@ fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     let cy = (i / p.width) % p.height;
     let c = ((i / (p.width * p.height)) % quads) * 4u;
     let image = i / (p.width * p.height * quads);
-    // channels past the last one read the last one and are not written
-    let last = p.channels - 1u;
-    let channel = vec4<u32>(c, min(c + 1u, last), min(c + 2u, last), min(c + 3u, last));
     var acc = vec4<f32>(0.0);
     for (var r = 0u; r < p.rois; r++) {
         let q = roi(r);
@@ -185,7 +207,7 @@ fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
         }
         let ry = reach(cy, q.start_y, q.bin_h, q.grid_h, p.pooled_h);
         let rx = reach(cx, q.start_x, q.bin_w, q.grid_w, p.pooled_w);
-        let plane = (r * p.channels + channel) * p.pooled_h;
+        let plane = (r * p.channels + quad(c)) * p.pooled_h;
         var sum = vec4<f32>(0.0);
         for (var ky = ry.x; ky < ry.y; ky++) {
             let by = ky / q.grid_h;
@@ -206,11 +228,6 @@ fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
         }
         acc += sum / q.count;
     }
-    let pixel = cy * p.width + cx;
-    let plane_size = p.height * p.width;
-    for (var k = 0u; k < 4u; k++) {
-        if c + k < p.channels {
-            dst[(image * p.channels + c + k) * plane_size + pixel] = acc[k];
-        }
-    }
+    let pixels = p.height * p.width;
+    store(image * p.channels * pixels + cy * p.width + cx, c, pixels, acc);
 }

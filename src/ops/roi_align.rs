@@ -90,6 +90,7 @@ fn run(
     boxes: &Tensor,
     p: Params,
     out_shape: [usize; 4],
+    // one per 4 channels of an output element
     invocations: usize,
 ) -> Result<Tensor> {
     src.expect_dtype(entry, DType::F32)?;
@@ -113,7 +114,15 @@ pub fn roi_align(features: &Tensor, boxes: &Tensor, spec: &RoiAlignSpec) -> Resu
     let dims = features.dims4(op)?;
     let p = params(op, dims, boxes, spec)?;
     let out = [boxes.shape()[0], dims[1], spec.output[0], spec.output[1]];
-    run("forward", features, boxes, p, out, out.iter().product())
+    let [r, c, ph, pw] = out;
+    run(
+        "forward",
+        features,
+        boxes,
+        p,
+        out,
+        r * c.div_ceil(4) * ph * pw,
+    )
 }
 
 /// Gradient of [`roi_align`] w.r.t. features of shape `features` ([N, C, H, W]).
@@ -137,7 +146,6 @@ pub fn roi_align_backward(
             format!("gradient {:?}, expected {want:?}", grad.shape()),
         );
     }
-    // one invocation per 4 channels of a feature pixel
     let [n, c, h, w] = features;
     run(
         "backward",
