@@ -30,6 +30,9 @@ struct Params {
 @group(0) @binding(1) var<storage, read> src: array<f32>;
 @group(0) @binding(2) var<storage, read> boxes: array<f32>;
 @group(0) @binding(3) var<storage, read_write> dst: array<f32>;
+// backward: per RoI, the feature pixels its samples can reach (y0, y1, x0, x1),
+// inclusive; y0 > y1 for none
+@group(0) @binding(4) var<storage, read_write> footprints: array<vec4<u32>>;
 
 const MAX_GRID: u32 = 256u;
 
@@ -186,7 +189,42 @@ fn reach(cell: u32, start: f32, bin_size: f32, grid: u32, pooled: u32) -> vec2<u
     return vec2<u32>(min(u32(lo), total), min(u32(hi), total));
 }
 
-// One invocation per feature pixel and 4 channels: the RoI geometry and the
+// A superset of the cells an axis' samples reach: one more on each side
+// against rounding, every cell when the positions are not finite.
+fn cells(start: f32, bin_size: f32, grid: u32, pooled: u32, extent: u32) -> vec2<u32> {
+    let a = sample_at(start, bin_size, grid, 0u, 0u);
+    let b = sample_at(start, bin_size, grid, pooled - 1u, grid - 1u);
+    if !finite(a) || !finite(b) {
+        return vec2<u32>(0u, extent - 1u);
+    }
+    let lo = floor(min(a, b)) - 1.0;
+    let hi = floor(max(a, b)) + 2.0;
+    if hi < 0.0 || lo > f32(extent - 1u) {
+        return vec2<u32>(1u, 0u);
+    }
+    return vec2<u32>(min(u32(max(lo, 0.0)), extent - 1u), min(u32(min(hi, f32(extent - 1u))), extent - 1u));
+}
+
+// Pass 1 of the backward: one invocation per RoI, so that the gather only
+// evaluates the geometry of the RoIs that reach its pixel.
+@compute @workgroup_size(256)
+fn footprint(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let r = linear_id(gid, groups);
+    if r >= p.rois {
+        return;
+    }
+    let q = roi(r);
+    if !q.valid || q.grid_h == 0u || q.grid_w == 0u {
+        footprints[r] = vec4<u32>(1u, 0u, 1u, 0u);
+        return;
+    }
+    let y = cells(q.start_y, q.bin_h, q.grid_h, p.pooled_h, p.height);
+    let x = cells(q.start_x, q.bin_w, q.grid_w, p.pooled_w, p.width);
+    footprints[r] = vec4<u32>(y, x);
+}
+
+// Pass 2 of the backward, the gather. One invocation per feature pixel and 4
+// channels: the RoI geometry and the
 // bilinear weights, which all channels share, cost more than the loads.
 @compute @workgroup_size(256)
 fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
@@ -201,8 +239,12 @@ fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     let image = i / (p.width * p.height * quads);
     var acc = vec4<f32>(0.0);
     for (var r = 0u; r < p.rois; r++) {
+        let f = footprints[r];
+        if cy < f.x || cy > f.y || cx < f.z || cx > f.w {
+            continue;
+        }
         let q = roi(r);
-        if !q.valid || q.image != image {
+        if q.image != image {
             continue;
         }
         let ry = reach(cy, q.start_y, q.bin_h, q.grid_h, p.pooled_h);

@@ -84,26 +84,21 @@ fn params(
     })
 }
 
-fn run(
+fn dispatch(
     entry: &'static str,
-    src: &Tensor,
-    boxes: &Tensor,
-    p: Params,
-    out_shape: [usize; 4],
-    // one per 4 channels of an output element
+    p: &Params,
+    tensors: &[&Tensor],
     invocations: usize,
-) -> Result<Tensor> {
-    src.expect_dtype(entry, DType::F32)?;
-    let out = Tensor::empty(src.gpu(), entry, &out_shape, DType::F32)?;
+) -> Result<()> {
+    let gpu = tensors[0].gpu();
     launch(
-        src.gpu(),
+        gpu,
         &shaders::ROI_ALIGN,
         entry,
-        &p,
-        &[src, boxes, &out],
-        per_element(src.gpu(), invocations)?,
-    )?;
-    Ok(out)
+        p,
+        tensors,
+        per_element(gpu, invocations)?,
+    )
 }
 
 /// Pools every box of `boxes` ([R, 5] f32) from `features` ([N, C, H, W]) to
@@ -111,18 +106,19 @@ fn run(
 /// too: a non-finite box or a batch index outside [0, N) pools zeros.
 pub fn roi_align(features: &Tensor, boxes: &Tensor, spec: &RoiAlignSpec) -> Result<Tensor> {
     let op = "roi_align";
+    features.expect_dtype(op, DType::F32)?;
     let dims = features.dims4(op)?;
     let p = params(op, dims, boxes, spec)?;
-    let out = [boxes.shape()[0], dims[1], spec.output[0], spec.output[1]];
-    let [r, c, ph, pw] = out;
-    run(
+    let [r, c, ph, pw] = [boxes.shape()[0], dims[1], spec.output[0], spec.output[1]];
+    let out = Tensor::empty(features.gpu(), op, &[r, c, ph, pw], DType::F32)?;
+    // one invocation per bin and 4 channels
+    dispatch(
         "forward",
-        features,
-        boxes,
-        p,
-        out,
+        &p,
+        &[features, boxes, &out],
         r * c.div_ceil(4) * ph * pw,
-    )
+    )?;
+    Ok(out)
 }
 
 /// Gradient of [`roi_align`] w.r.t. features of shape `features` ([N, C, H, W]).
@@ -133,28 +129,25 @@ pub fn roi_align_backward(
     spec: &RoiAlignSpec,
 ) -> Result<Tensor> {
     let op = "roi_align_backward";
+    grad.expect_dtype(op, DType::F32)?;
     let p = params(op, features, boxes, spec)?;
-    let want = [
-        boxes.shape()[0],
-        features[1],
-        spec.output[0],
-        spec.output[1],
-    ];
+    let rois = boxes.shape()[0];
+    let want = [rois, features[1], spec.output[0], spec.output[1]];
     if grad.shape() != want {
         return shape_err(
             op,
             format!("gradient {:?}, expected {want:?}", grad.shape()),
         );
     }
+    let gpu = grad.gpu();
+    let out = Tensor::empty(gpu, op, &features, DType::F32)?;
+    let footprints = Tensor::empty(gpu, op, &[rois, 4], DType::U32)?;
+    let tensors = [grad, boxes, &out, &footprints];
+    dispatch("footprint", &p, &tensors, rois)?;
+    // one invocation per feature pixel and 4 channels
     let [n, c, h, w] = features;
-    run(
-        "backward",
-        grad,
-        boxes,
-        p,
-        features,
-        n * c.div_ceil(4) * h * w,
-    )
+    dispatch("backward", &p, &tensors, n * c.div_ceil(4) * h * w)?;
+    Ok(out)
 }
 
 /// Uploads boxes (batch_index, x1, y1, x2, y2) after checking on the host what
