@@ -273,3 +273,34 @@ fn roi_align_matches_torchvision() {
         );
     }
 }
+
+#[test]
+fn roi_align_samples_exactly_on_the_border_clamp_like_torchvision() {
+    let gpu = gpu();
+    let mut r = rng(52);
+    let dims = [1, 2, 4, 5];
+    let spec = spec([1, 2], 1.0, 2, true);
+    // samples at exactly -1 (clamped to cell 0 with full weight) and at exactly
+    // the extent (clamped to the last cell), and just outside (no weight)
+    let boxes = [
+        [0.0, -1.5, -1.5, 2.5, 2.5],
+        [0.0, 1.5, 1.5, 9.5, 5.5],
+        [0.0, -1.6, -1.6, 2.4, 2.4],
+    ];
+    let x = random(&mut r, 40);
+    let f = |x: &[f64]| roi_align_ref(x, dims, &boxes, &spec);
+    let g = random(&mut r, boxes.len() * 4);
+    let v = Var::param(upload(&gpu, &x, &dims));
+    let y = v
+        .roi_align(&roi_boxes(&gpu, &boxes, 1).unwrap(), spec)
+        .unwrap();
+    assert_close("border samples", &download(y.value()), &f(&x), TOL);
+    y.backward_with(upload(&gpu, &g, y.shape())).unwrap();
+    let dx = download(v.grad().as_ref().unwrap());
+    assert_close(
+        "border samples backward",
+        &dx,
+        &numeric_vjp(&f, &x, &g),
+        TOL,
+    );
+}

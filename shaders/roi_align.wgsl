@@ -174,8 +174,10 @@ fn forward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
 }
 
 // The samples (bin * grid + i, over all bins of one axis) that can reach
-// `cell`: those at positions within [cell - 1, cell + 1], widened by one sample
-// against rounding; everything when the step is zero or not finite.
+// `cell`: those at positions within [cell - 1, cell + 1] (floor and ceil
+// include the boundary samples against rounding, which matters where a sample
+// at exactly -1 or `extent` clamps to the edge cell with full weight);
+// everything when the step is zero or not finite.
 fn reach(cell: u32, start: f32, bin_size: f32, grid: u32, pooled: u32) -> vec2<u32> {
     let total = pooled * grid;
     let step = bin_size / f32(grid);
@@ -184,8 +186,8 @@ fn reach(cell: u32, start: f32, bin_size: f32, grid: u32, pooled: u32) -> vec2<u
     }
     let a = (f32(cell) - 1.0 - start) / step - 0.5;
     let b = (f32(cell) + 1.0 - start) / step - 0.5;
-    let lo = clamp(floor(min(a, b)) - 1.0, 0.0, f32(total));
-    let hi = clamp(ceil(max(a, b)) + 2.0, 0.0, f32(total));
+    let lo = clamp(floor(min(a, b)), 0.0, f32(total));
+    let hi = clamp(ceil(max(a, b)) + 1.0, 0.0, f32(total));
     return vec2<u32>(min(u32(lo), total), min(u32(hi), total));
 }
 
