@@ -2,9 +2,10 @@
 // [R, 5] boxes (batch_index, x1, y1, x2, y2) to [R, C, ph, pw].
 //
 // The backward pass is a deterministic gather, not a scatter with float
-// atomics: one invocation per feature element walks every RoI of its image,
-// bounds the sample indices whose bilinear taps can reach its pixel, and
-// re-evaluates exactly the forward's taps for them (4 channels at a time). The sum order is fixed, so
+// atomics: a first pass bounds each RoI's footprint on the map; then one
+// invocation per feature pixel (and 4 channels) walks the RoIs whose footprint
+// holds it, bounds the sample indices whose bilinear taps can reach it, and
+// re-evaluates exactly the forward's taps for them. The sum order is fixed, so
 // gradients are bit-for-bit reproducible.
 //
 // Garbage boxes never read out of bounds: a non-finite box or a batch index
@@ -226,8 +227,8 @@ fn footprint(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
 }
 
 // Pass 2 of the backward, the gather. One invocation per feature pixel and 4
-// channels: the RoI geometry and the
-// bilinear weights, which all channels share, cost more than the loads.
+// channels: the RoI geometry and the bilinear weights, which all channels
+// share, cost more than the loads.
 @compute @workgroup_size(256)
 fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = linear_id(gid, groups);
