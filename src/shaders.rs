@@ -31,4 +31,6 @@ shaders! {
     RESIZE = "resize";
     BATCH_NORM = "batch_norm";
     RENDER = "render";
+    ROI_ALIGN = "roi_align";
+    BICUBIC = "bicubic";
 }
