@@ -3,8 +3,10 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rope_gpu::autograd::Var;
 use rope_gpu::gpu::GpuOptions;
 use rope_gpu::{Gpu, Tensor};
+use safetensors::{Dtype, SafeTensors};
 
 /// The shared device with poisoning on: every buffer an op allocates starts as
 /// NaN, so an output element a kernel forgets to write fails the comparison.
@@ -106,4 +108,54 @@ pub fn assert_grad_matches_fd(
         &numeric_vjp(f, x, g),
         1e-6,
     );
+}
+
+/// A file of kernels_test/golden/ (written by the tools/gen_*_goldens.py scripts).
+pub struct Golden {
+    bytes: Vec<u8>,
+}
+
+impl Golden {
+    pub fn open(name: &str) -> Golden {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("kernels_test/golden")
+            .join(format!("{name}.safetensors"));
+        Golden {
+            bytes: std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+        }
+    }
+    /// Number of cases, counted by a key every case has (`.params`, ...).
+    pub fn cases(&self, key: &str) -> usize {
+        let st = SafeTensors::deserialize(&self.bytes).unwrap();
+        st.names()
+            .iter()
+            .filter(|n| n.starts_with("case") && n.ends_with(key))
+            .count()
+    }
+    /// (values as f64, shape)
+    pub fn get(&self, name: &str) -> (Vec<f64>, Vec<usize>) {
+        let st = SafeTensors::deserialize(&self.bytes).unwrap();
+        let t = st.tensor(name).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let values = match t.dtype() {
+            Dtype::F32 => t
+                .data()
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes(b.try_into().unwrap()) as f64)
+                .collect(),
+            Dtype::I64 => t
+                .data()
+                .chunks_exact(8)
+                .map(|b| i64::from_le_bytes(b.try_into().unwrap()) as f64)
+                .collect(),
+            d => panic!("{name}: unexpected dtype {d:?}"),
+        };
+        (values, t.shape().to_vec())
+    }
+    pub fn var(&self, gpu: &rope_gpu::Gpu, name: &str) -> Var {
+        let (v, s) = self.get(name);
+        Var::param(upload(gpu, &v, &s))
+    }
+    pub fn values(&self, name: &str) -> Vec<f64> {
+        self.get(name).0
+    }
 }

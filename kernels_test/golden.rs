@@ -5,57 +5,8 @@
 use crate::common::*;
 use rope_gpu::autograd::{BatchNormState, Var};
 use rope_gpu::ops::conv2d::{ConvSpec, ConvTransposeSpec};
-use safetensors::{Dtype, SafeTensors};
 
 const TOL: f64 = 1e-5;
-
-struct Golden {
-    bytes: Vec<u8>,
-}
-
-impl Golden {
-    fn open(name: &str) -> Golden {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("kernels_test/golden")
-            .join(format!("{name}.safetensors"));
-        Golden {
-            bytes: std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
-        }
-    }
-    fn cases(&self) -> usize {
-        let st = SafeTensors::deserialize(&self.bytes).unwrap();
-        st.names()
-            .iter()
-            .filter(|n| n.ends_with(".params") || n.ends_with(".gamma"))
-            .count()
-    }
-    /// (values as f64, shape)
-    fn get(&self, name: &str) -> (Vec<f64>, Vec<usize>) {
-        let st = SafeTensors::deserialize(&self.bytes).unwrap();
-        let t = st.tensor(name).unwrap_or_else(|e| panic!("{name}: {e}"));
-        let values = match t.dtype() {
-            Dtype::F32 => t
-                .data()
-                .chunks_exact(4)
-                .map(|b| f32::from_le_bytes(b.try_into().unwrap()) as f64)
-                .collect(),
-            Dtype::I64 => t
-                .data()
-                .chunks_exact(8)
-                .map(|b| i64::from_le_bytes(b.try_into().unwrap()) as f64)
-                .collect(),
-            d => panic!("{name}: unexpected dtype {d:?}"),
-        };
-        (values, t.shape().to_vec())
-    }
-    fn var(&self, gpu: &rope_gpu::Gpu, name: &str) -> Var {
-        let (v, s) = self.get(name);
-        Var::param(upload(gpu, &v, &s))
-    }
-    fn values(&self, name: &str) -> Vec<f64> {
-        self.get(name).0
-    }
-}
 
 fn grad(v: &Var) -> Vec<f64> {
     download(v.grad().as_ref().expect("gradient"))
@@ -65,8 +16,8 @@ fn grad(v: &Var) -> Vec<f64> {
 fn conv_transpose2d_matches_torch() {
     let gpu = gpu();
     let gold = Golden::open("conv_transpose2d");
-    assert_eq!(gold.cases(), 4);
-    for i in 0..gold.cases() {
+    assert_eq!(gold.cases(".params"), 4);
+    for i in 0..gold.cases(".params") {
         let c = |s: &str| format!("case{i}.{s}");
         let p: Vec<usize> = gold
             .values(&c("params"))
@@ -98,8 +49,8 @@ fn conv_transpose2d_matches_torch() {
 fn bilinear_matches_torch() {
     let gpu = gpu();
     let gold = Golden::open("bilinear");
-    assert_eq!(gold.cases(), 5);
-    for i in 0..gold.cases() {
+    assert_eq!(gold.cases(".params"), 5);
+    for i in 0..gold.cases(".params") {
         let c = |s: &str| format!("case{i}.{s}");
         let size = gold.values(&c("params"));
         let x = gold.var(&gpu, &c("x"));
@@ -115,8 +66,8 @@ fn bilinear_matches_torch() {
 fn batch_norm_matches_torch() {
     let gpu = gpu();
     let gold = Golden::open("batch_norm");
-    assert_eq!(gold.cases(), 2);
-    for i in 0..gold.cases() {
+    assert_eq!(gold.cases(".gamma"), 2);
+    for i in 0..gold.cases(".gamma") {
         let c = |s: &str| format!("case{i}.{s}");
         let (rm, cs) = gold.get(&c("running_mean_before"));
         let state = BatchNormState {

@@ -8,11 +8,15 @@ pub struct Shader {
     pub subgroups: bool,
 }
 
+// `after "prelude"` prepends shaders/prelude.wgsl (WGSL has no includes).
 macro_rules! shaders {
-    ($($id:ident = $file:literal $(, $sg:literal)?;)*) => {
+    ($($id:ident = $file:literal $(after $prelude:literal)? $(, $sg:literal)?;)*) => {
         $(pub static $id: Shader = Shader {
             name: $file,
-            source: include_str!(concat!("../shaders/", $file, ".wgsl")),
+            source: concat!(
+                $(include_str!(concat!("../shaders/", $prelude, ".wgsl")),)?
+                include_str!(concat!("../shaders/", $file, ".wgsl"))
+            ),
             subgroups: false $(|| $sg)?,
         };)*
         /// Every shader, for validation.
@@ -30,4 +34,8 @@ shaders! {
     CONV2D_SUBGROUP = "conv2d_subgroup", true;
     RESIZE = "resize";
     BATCH_NORM = "batch_norm";
+    SOFTMAX = "softmax" after "map_softmax";
+    JSD = "jsd" after "map_softmax";
+    SOFT_ARGMAX = "soft_argmax" after "map_softmax";
+    OPTIM = "optim";
 }

@@ -8,12 +8,17 @@
 mod backward;
 mod conv;
 mod elementwise;
+mod jsd;
 mod linear;
 mod norm;
+mod optim;
 mod reduce;
 mod resize;
 mod shape;
+mod soft_argmax;
+mod softmax;
 mod var;
 
 pub use norm::BatchNormState;
+pub use optim::{sgd_step, Adam};
 pub use var::{grad_enabled, no_grad, Backward, Var};

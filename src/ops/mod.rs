@@ -7,9 +7,13 @@ pub mod channels;
 pub mod conv2d;
 mod conv2d_subgroup;
 pub mod elementwise;
+pub mod jsd;
 pub mod matmul;
+pub mod optim;
 pub mod reduce;
 pub mod resize;
+pub mod soft_argmax;
+pub mod softmax;
 
 use crate::error::Result;
 use crate::gpu::{Binding, Dispatch, Gpu, WORKGROUP};

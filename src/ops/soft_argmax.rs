@@ -1,0 +1,64 @@
+//! Soft-argmax of logit maps (ROPE-SPEC section 3): the expected cell centre
+//! under the channel softmax, x = sum p * (j + 0.5), y = sum p * (i + 0.5), in
+//! cell units. It takes logits, not probabilities, so the softmax is fused into
+//! the one kernel (forward and backward) instead of a 70 MB intermediate.
+
+use crate::error::{shape_err, Result};
+use crate::ops::launch;
+use crate::ops::softmax::{map_dims, per_map};
+use crate::shaders;
+use crate::tensor::{DType, Tensor};
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Params {
+    maps: u32,
+    h: u32,
+    w: u32,
+}
+
+/// [N, C, H, W] logits -> [N, C, 2] expected (x, y).
+pub fn soft_argmax(logits: &Tensor) -> Result<Tensor> {
+    let op = "soft_argmax";
+    let [maps, h, w] = map_dims(op, logits)?;
+    let [n, c, ..] = logits.dims4(op)?;
+    let coords = Tensor::empty(logits.gpu(), op, &[n, c, 2], DType::F32)?;
+    launch(
+        logits.gpu(),
+        &shaders::SOFT_ARGMAX,
+        "soft_argmax",
+        &Params { maps, h, w },
+        &[logits, &coords],
+        per_map(logits, maps)?,
+    )?;
+    Ok(coords)
+}
+
+/// Gradient w.r.t. the logits from the forward's `coords` and their gradient.
+pub fn soft_argmax_backward(logits: &Tensor, coords: &Tensor, grad: &Tensor) -> Result<Tensor> {
+    let op = "soft_argmax_backward";
+    let [maps, h, w] = map_dims(op, logits)?;
+    let [n, c, ..] = logits.dims4(op)?;
+    if coords.shape() != [n, c, 2] || grad.shape() != [n, c, 2] {
+        return shape_err(
+            op,
+            format!(
+                "coords {:?} and gradient {:?} for logits {:?} (want [{n}, {c}, 2])",
+                coords.shape(),
+                grad.shape(),
+                logits.shape()
+            ),
+        );
+    }
+    grad.expect_dtype(op, DType::F32)?;
+    let out = Tensor::empty(logits.gpu(), op, logits.shape(), DType::F32)?;
+    launch(
+        logits.gpu(),
+        &shaders::SOFT_ARGMAX,
+        "soft_argmax_backward",
+        &Params { maps, h, w },
+        &[logits, coords, grad, &out],
+        per_map(logits, maps)?,
+    )?;
+    Ok(out)
+}
