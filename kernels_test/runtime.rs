@@ -29,11 +29,17 @@ fn shader_directory_and_registry_agree() {
         })
         .collect();
     files.sort();
-    let mut registered: Vec<String> = ALL.iter().map(|s| s.name.to_string()).collect();
+    let mut registered: Vec<String> = ALL
+        .iter()
+        .flat_map(|s| [Some(s.name), s.prelude])
+        .flatten()
+        .map(str::to_string)
+        .collect();
     registered.sort();
+    registered.dedup();
     assert_eq!(
         files, registered,
-        "every shaders/*.wgsl is registered in src/shaders.rs"
+        "every shaders/*.wgsl is registered (or a prelude) in src/shaders.rs"
     );
 }
 

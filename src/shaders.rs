@@ -3,9 +3,20 @@
 /// A WGSL module compiled into the binary.
 pub struct Shader {
     pub name: &'static str,
+    /// The shared file prepended to this one, if any.
+    pub prelude: Option<&'static str>,
     pub source: &'static str,
     /// Uses subgroup builtins: only for adapters with a fixed subgroup size.
     pub subgroups: bool,
+}
+
+macro_rules! optional {
+    () => {
+        None
+    };
+    ($x:literal) => {
+        Some($x)
+    };
 }
 
 // `after "prelude"` prepends shaders/prelude.wgsl (WGSL has no includes).
@@ -13,6 +24,7 @@ macro_rules! shaders {
     ($($id:ident = $file:literal $(after $prelude:literal)? $(, $sg:literal)?;)*) => {
         $(pub static $id: Shader = Shader {
             name: $file,
+            prelude: optional!($($prelude)?),
             source: concat!(
                 $(include_str!(concat!("../shaders/", $prelude, ".wgsl")),)?
                 include_str!(concat!("../shaders/", $file, ".wgsl"))
