@@ -68,9 +68,9 @@ fn targets(r: &mut rand_chacha::ChaCha8Rng, n: usize, size: usize, total: f64) -
         .collect()
 }
 
-/// The mask as u32 or, for odd `seed`s, f32.
-fn mask_tensor(gpu: &Gpu, mask: &[bool], seed: usize) -> Tensor {
-    if seed % 2 == 0 {
+/// The mask as u32 or f32 values.
+fn mask_tensor(gpu: &Gpu, mask: &[bool], as_f32: bool) -> Tensor {
+    if !as_f32 {
         let m: Vec<u32> = mask.iter().map(|&v| v as u32).collect();
         Tensor::from_u32(gpu, &m, &[mask.len()]).unwrap()
     } else {
@@ -95,7 +95,10 @@ fn jsd_loss_and_gradient_match_reference() {
         let shape = [n, c, h, w];
         let v = Var::param(upload(&gpu, &x, &shape));
         let loss = v
-            .jsd_loss(&upload(&gpu, &t, &shape), &mask_tensor(&gpu, &mask, case))
+            .jsd_loss(
+                &upload(&gpu, &t, &shape),
+                &mask_tensor(&gpu, &mask, case % 2 == 1),
+            )
             .unwrap();
         let want = jsd_ref(&x, &t, &mask, size);
         assert_close(&what, &download(loss.value()), &[want], 1e-5);
@@ -135,9 +138,9 @@ fn jsd_loss_without_valid_maps_is_zero_with_zero_gradient() {
     let mut r = rng(42);
     let x = logits(&mut r, 2 * 3 * 20);
     let t = targets(&mut r, x.len(), 20, 1.0);
-    for seed in [0, 1] {
+    for as_f32 in [false, true] {
         let v = Var::param(upload(&gpu, &x, &[2, 3, 4, 5]));
-        let mask = mask_tensor(&gpu, &[false; 6], seed);
+        let mask = mask_tensor(&gpu, &[false; 6], as_f32);
         let loss = v.jsd_loss(&upload(&gpu, &t, &[2, 3, 4, 5]), &mask).unwrap();
         assert_eq!(loss.value().item().unwrap(), 0.0);
         loss.backward().unwrap();
@@ -158,7 +161,7 @@ fn jsd_loss_propagates_nan_of_valid_maps_only() {
         let l = jsd::jsd_loss(
             &upload(&gpu, x, &shape),
             &upload(&gpu, t, &shape),
-            &mask_tensor(&gpu, mask, 0),
+            &mask_tensor(&gpu, mask, false),
         );
         l.unwrap().loss.item().unwrap()
     };

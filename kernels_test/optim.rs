@@ -149,7 +149,7 @@ fn sgd_matches_reference() {
     assert_close("sgd", &download(&p), &want, 1e-6);
     let v = Var::param(upload(&gpu, &p0, &[37]));
     set_grad(&v, &g);
-    sgd_step(&[v.clone()], 0.1, 0.01).unwrap();
+    sgd_step(std::slice::from_ref(&v), 0.1, 0.01).unwrap();
     assert_close("sgd_step", &download(v.value()), &want, 1e-6);
 }
 
