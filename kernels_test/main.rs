@@ -8,6 +8,7 @@ mod batch_norm;
 mod channels;
 mod common;
 mod conv;
+mod det_loss;
 mod elementwise;
 mod golden;
 mod jsd;

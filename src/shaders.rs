@@ -50,4 +50,5 @@ shaders! {
     JSD = "jsd" after "map_softmax";
     SOFT_ARGMAX = "soft_argmax" after "map_softmax";
     OPTIM = "optim";
+    DET_LOSS = "det_loss";
 }

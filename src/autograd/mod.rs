@@ -7,6 +7,7 @@
 
 mod backward;
 mod conv;
+mod det_loss;
 mod elementwise;
 mod jsd;
 mod linear;

@@ -6,6 +6,7 @@ pub mod batch_norm;
 pub mod channels;
 pub mod conv2d;
 mod conv2d_subgroup;
+pub mod det_loss;
 pub mod elementwise;
 pub mod jsd;
 pub mod matmul;
