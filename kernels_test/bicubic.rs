@@ -72,8 +72,8 @@ fn bicubic_matches_reference() {
 fn bicubic_matches_torch() {
     let gpu = gpu();
     let gold = Golden::open("bicubic");
-    assert_eq!(gold.cases(), 7);
-    for i in 0..gold.cases() {
+    assert_eq!(gold.cases(".params"), 7);
+    for i in 0..gold.cases(".params") {
         let c = |s: &str| format!("case{i}.{s}");
         let size = gold.values(&c("params"));
         let (x, xs) = gold.get(&c("x"));

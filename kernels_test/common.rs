@@ -110,7 +110,7 @@ pub fn assert_grad_matches_fd(
     );
 }
 
-/// A safetensors file of PyTorch goldens under kernels_test/golden/.
+/// A file of kernels_test/golden/ (written by the tools/gen_*_goldens.py scripts).
 pub struct Golden {
     bytes: Vec<u8>,
 }
@@ -124,11 +124,12 @@ impl Golden {
             bytes: std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
         }
     }
-    pub fn cases(&self) -> usize {
+    /// Number of cases, counted by a key every case has (`.params`, ...).
+    pub fn cases(&self, key: &str) -> usize {
         let st = SafeTensors::deserialize(&self.bytes).unwrap();
         st.names()
             .iter()
-            .filter(|n| n.ends_with(".params") || n.ends_with(".gamma"))
+            .filter(|n| n.starts_with("case") && n.ends_with(key))
             .count()
     }
     /// (values as f64, shape)
@@ -150,7 +151,7 @@ impl Golden {
         };
         (values, t.shape().to_vec())
     }
-    pub fn var(&self, gpu: &Gpu, name: &str) -> Var {
+    pub fn var(&self, gpu: &rope_gpu::Gpu, name: &str) -> Var {
         let (v, s) = self.get(name);
         Var::param(upload(gpu, &v, &s))
     }

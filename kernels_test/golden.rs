@@ -16,8 +16,8 @@ fn grad(v: &Var) -> Vec<f64> {
 fn conv_transpose2d_matches_torch() {
     let gpu = gpu();
     let gold = Golden::open("conv_transpose2d");
-    assert_eq!(gold.cases(), 4);
-    for i in 0..gold.cases() {
+    assert_eq!(gold.cases(".params"), 4);
+    for i in 0..gold.cases(".params") {
         let c = |s: &str| format!("case{i}.{s}");
         let p: Vec<usize> = gold
             .values(&c("params"))
@@ -49,8 +49,8 @@ fn conv_transpose2d_matches_torch() {
 fn bilinear_matches_torch() {
     let gpu = gpu();
     let gold = Golden::open("bilinear");
-    assert_eq!(gold.cases(), 5);
-    for i in 0..gold.cases() {
+    assert_eq!(gold.cases(".params"), 5);
+    for i in 0..gold.cases(".params") {
         let c = |s: &str| format!("case{i}.{s}");
         let size = gold.values(&c("params"));
         let x = gold.var(&gpu, &c("x"));
@@ -66,8 +66,8 @@ fn bilinear_matches_torch() {
 fn batch_norm_matches_torch() {
     let gpu = gpu();
     let gold = Golden::open("batch_norm");
-    assert_eq!(gold.cases(), 2);
-    for i in 0..gold.cases() {
+    assert_eq!(gold.cases(".gamma"), 2);
+    for i in 0..gold.cases(".gamma") {
         let c = |s: &str| format!("case{i}.{s}");
         let (rm, cs) = gold.get(&c("running_mean_before"));
         let state = BatchNormState {

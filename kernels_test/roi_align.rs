@@ -249,8 +249,8 @@ fn roi_align_rejects_bad_arguments() {
 fn roi_align_matches_torchvision() {
     let gpu = gpu();
     let gold = Golden::open("roi_align");
-    assert_eq!(gold.cases(), 5);
-    for i in 0..gold.cases() {
+    assert_eq!(gold.cases(".params"), 5);
+    for i in 0..gold.cases(".params") {
         let c = |s: &str| format!("case{i}.{s}");
         let p = gold.values(&c("params"));
         let spec = spec(

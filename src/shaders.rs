@@ -3,16 +3,32 @@
 /// A WGSL module compiled into the binary.
 pub struct Shader {
     pub name: &'static str,
+    /// The shared file prepended to this one, if any.
+    pub prelude: Option<&'static str>,
     pub source: &'static str,
     /// Uses subgroup builtins: only for adapters with a fixed subgroup size.
     pub subgroups: bool,
 }
 
+macro_rules! optional {
+    () => {
+        None
+    };
+    ($x:literal) => {
+        Some($x)
+    };
+}
+
+// `after "prelude"` prepends shaders/prelude.wgsl (WGSL has no includes).
 macro_rules! shaders {
-    ($($id:ident = $file:literal $(, $sg:literal)?;)*) => {
+    ($($id:ident = $file:literal $(after $prelude:literal)? $(, $sg:literal)?;)*) => {
         $(pub static $id: Shader = Shader {
             name: $file,
-            source: include_str!(concat!("../shaders/", $file, ".wgsl")),
+            prelude: optional!($($prelude)?),
+            source: concat!(
+                $(include_str!(concat!("../shaders/", $prelude, ".wgsl")),)?
+                include_str!(concat!("../shaders/", $file, ".wgsl"))
+            ),
             subgroups: false $(|| $sg)?,
         };)*
         /// Every shader, for validation.
@@ -33,4 +49,9 @@ shaders! {
     RENDER = "render";
     ROI_ALIGN = "roi_align";
     BICUBIC = "bicubic";
+    SOFTMAX = "softmax" after "map_softmax";
+    JSD = "jsd" after "map_softmax";
+    SOFT_ARGMAX = "soft_argmax" after "map_softmax";
+    OPTIM = "optim";
+    DET_LOSS = "det_loss";
 }

@@ -7,11 +7,16 @@ pub mod bicubic;
 pub mod channels;
 pub mod conv2d;
 mod conv2d_subgroup;
+pub mod det_loss;
 pub mod elementwise;
+pub mod jsd;
 pub mod matmul;
+pub mod optim;
 pub mod reduce;
 pub mod resize;
 pub mod roi_align;
+pub mod soft_argmax;
+pub mod softmax;
 
 use crate::error::Result;
 use crate::gpu::{Binding, Dispatch, Gpu, WORKGROUP};
