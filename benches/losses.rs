@@ -4,48 +4,16 @@
 //!
 //!     cargo bench --bench losses [-- <filter>]
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+mod common;
+use common::*;
 
 use criterion::{criterion_group, criterion_main, Criterion, SamplingMode, Throughput};
 use rope_gpu::autograd::Var;
 use rope_gpu::ops::optim::{adam_update, AdamConfig};
 use rope_gpu::ops::{elementwise, jsd, soft_argmax, softmax};
-use rope_gpu::{Gpu, Tensor};
-
-fn gpu() -> Gpu {
-    let gpu =
-        Gpu::shared().expect("a Vulkan adapter (lavapipe: apt-get install mesa-vulkan-drivers)");
-    eprintln!("adapter: {}", gpu.info().info.name);
-    gpu
-}
-
-fn filled(gpu: &Gpu, shape: &[usize], seed: u32, f: impl Fn(f32) -> f32) -> Tensor {
-    let n: usize = shape.iter().product();
-    let mut s = seed.wrapping_mul(2654435761).max(1);
-    let v: Vec<f32> = (0..n)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 17;
-            s ^= s << 5;
-            f(s as f32 / u32::MAX as f32)
-        })
-        .collect();
-    Tensor::from_f32(gpu, &v, shape).unwrap()
-}
-
-/// Times `iters` runs of `op` recorded back to back, waiting once at the end.
-fn timed<'a>(gpu: &'a Gpu, op: &'a mut dyn FnMut()) -> impl FnMut(u64) -> Duration + 'a {
-    move |iters| {
-        op();
-        gpu.synchronize().unwrap();
-        let start = Instant::now();
-        for _ in 0..iters {
-            op();
-        }
-        gpu.synchronize().unwrap();
-        start.elapsed()
-    }
-}
+use rope_gpu::Tensor;
 
 fn loss_benches(c: &mut Criterion) {
     let gpu = gpu();

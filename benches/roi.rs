@@ -3,54 +3,14 @@
 //!
 //!     cargo bench --bench roi
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+mod common;
+use common::*;
 
 use criterion::{criterion_group, criterion_main, Criterion, SamplingMode, Throughput};
 use rope_gpu::ops::bicubic::bicubic;
 use rope_gpu::ops::roi_align::{roi_align, roi_align_backward, roi_boxes, RoiAlignSpec};
-use rope_gpu::{Gpu, Tensor};
-
-fn gpu() -> Gpu {
-    let gpu =
-        Gpu::shared().expect("a Vulkan adapter (lavapipe: apt-get install mesa-vulkan-drivers)");
-    eprintln!("adapter: {}", gpu.info().info.name);
-    gpu
-}
-
-/// xorshift values in [0, 1)
-fn uniform(n: usize, seed: u32) -> Vec<f32> {
-    let mut s = seed.wrapping_mul(2654435761).max(1);
-    (0..n)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 17;
-            s ^= s << 5;
-            s as f32 / (u32::MAX as f32 + 1.0)
-        })
-        .collect()
-}
-
-fn random(gpu: &Gpu, shape: &[usize], seed: u32) -> Tensor {
-    let v: Vec<f32> = uniform(shape.iter().product(), seed)
-        .into_iter()
-        .map(|u| u * 2.0 - 1.0)
-        .collect();
-    Tensor::from_f32(gpu, &v, shape).unwrap()
-}
-
-/// Times `iters` runs of `op` recorded back to back, waiting once at the end.
-fn timed<'a>(gpu: &'a Gpu, op: &'a mut dyn FnMut()) -> impl FnMut(u64) -> Duration + 'a {
-    move |iters| {
-        op();
-        gpu.synchronize().unwrap();
-        let start = Instant::now();
-        for _ in 0..iters {
-            op();
-        }
-        gpu.synchronize().unwrap();
-        start.elapsed()
-    }
-}
 
 fn roi_benches(c: &mut Criterion) {
     let gpu = gpu();
