@@ -60,10 +60,10 @@ fn no_grad_records_nothing_and_constants_get_no_gradient() {
 
 #[test]
 fn intermediate_gradients_are_released_and_the_graph_freed() {
-    let gpu = gpu();
+    // a device of its own: the shared one's pool also serves the other tests
+    let gpu = rope_gpu::Gpu::new().unwrap();
     let x = Var::param(upload(&gpu, &[1.0; 64], &[1, 64]));
-    let before = gpu.buffers_created();
-    for _ in 0..5 {
+    let step = || {
         let y = x
             .relu()
             .unwrap()
@@ -75,23 +75,11 @@ fn intermediate_gradients_are_released_and_the_graph_freed() {
             .unwrap();
         y.backward().unwrap();
         x.zero_grad();
-    }
-    // a steady state: after the first round every buffer comes from the pool
+    };
+    (0..5).for_each(|_| step());
+    // a steady state: after the first rounds every buffer comes from the pool
     let after_warmup = gpu.buffers_created();
-    for _ in 0..5 {
-        let y = x
-            .relu()
-            .unwrap()
-            .scale_shift(2.0, 1.0)
-            .unwrap()
-            .relu()
-            .unwrap()
-            .mean()
-            .unwrap();
-        y.backward().unwrap();
-        x.zero_grad();
-    }
-    assert!(after_warmup >= before);
+    (0..5).for_each(|_| step());
     assert_eq!(
         gpu.buffers_created(),
         after_warmup,
