@@ -52,7 +52,8 @@ fn poisoned_buffers_read_back_as_nan() {
 
 #[test]
 fn many_ops_share_a_few_submissions() {
-    let gpu = gpu();
+    // a device of its own, so other tests' submissions do not count
+    let gpu = rope_gpu::Gpu::new().unwrap();
     let x = upload(&gpu, &[1.0; 1000], &[1000]);
     gpu.synchronize().unwrap();
     let (d0, s0) = gpu.dispatch_counts();
@@ -63,9 +64,12 @@ fn many_ops_share_a_few_submissions() {
     let v = y.to_vec().unwrap();
     assert_eq!(v[999], 101.0);
     let (d1, s1) = gpu.dispatch_counts();
-    assert!(d1 - d0 >= 100);
-    // other tests may submit concurrently; ours alone needs one readback
-    assert!(s1 - s0 < 50, "{} submissions for 100 dispatches", s1 - s0);
+    assert_eq!(d1 - d0, 100);
+    assert_eq!(
+        s1 - s0,
+        1,
+        "100 dispatches and a readback in one submission"
+    );
 }
 
 #[test]
