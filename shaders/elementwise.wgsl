@@ -69,15 +69,6 @@ fn relu_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_wor
     }
 }
 
-// out += alpha * a, in place: gradient accumulation and optimiser-free updates
-@compute @workgroup_size(256)
-fn accumulate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = index(gid, groups);
-    if i < p.count {
-        out[i] = fma(p.alpha, a[i], out[i]);
-    }
-}
-
 // out = 1 / sqrt(a + beta)
 @compute @workgroup_size(256)
 fn inv_sqrt(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {

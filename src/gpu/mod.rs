@@ -151,7 +151,7 @@ impl Gpu {
                 limit: self.max_binding_bytes(),
             });
         }
-        let (buffer, _) = self.0.pool.take(&self.0.device, BufferKind::Storage, bytes);
+        let buffer = self.0.pool.take(&self.0.device, BufferKind::Storage, bytes);
         if self.0.poison.load(Ordering::Relaxed) {
             self.fill_words(buffer.buffer(), bytes / 4, 0x7fc0_0000)?;
         }
@@ -291,7 +291,7 @@ impl Gpu {
     /// Copies `bytes` bytes of `buffer` to the host (submits and waits).
     pub fn read(&self, buffer: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>> {
         let padded = bytes.next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT);
-        let (staging, _) = self
+        let staging = self
             .0
             .pool
             .take(&self.0.device, BufferKind::Staging, padded);

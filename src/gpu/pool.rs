@@ -67,17 +67,11 @@ impl Drop for PooledBuffer {
 }
 
 impl BufferPool {
-    /// A buffer of at least `bytes` bytes; the second value says whether it is new.
-    pub fn take(
-        &self,
-        device: &wgpu::Device,
-        kind: BufferKind,
-        bytes: u64,
-    ) -> (PooledBuffer, bool) {
+    /// A buffer of at least `bytes` bytes, reused when one is free.
+    pub fn take(&self, device: &wgpu::Device, kind: BufferKind, bytes: u64) -> PooledBuffer {
         let class = size_class(bytes);
         let mut free = self.free.lock().unwrap();
         let reused = free.buffers.get_mut(&(kind, class)).and_then(|v| v.pop());
-        let fresh = reused.is_none();
         let buffer = reused.unwrap_or_else(|| {
             free.created += 1;
             device.create_buffer(&wgpu::BufferDescriptor {
@@ -87,12 +81,11 @@ impl BufferPool {
                 mapped_at_creation: false,
             })
         });
-        let pooled = PooledBuffer {
+        PooledBuffer {
             buffer: Some(buffer),
             kind,
             pool: self.clone(),
-        };
-        (pooled, fresh)
+        }
     }
 
     /// How many buffers the pool has created so far (a steady state stops growing it).

@@ -47,18 +47,29 @@ fn broadcast_params(op: &'static str, a: &Tensor, b: &Tensor) -> Result<Params> 
     }
 }
 
-fn binary(entry: &'static str, a: &Tensor, b: &Tensor) -> Result<Tensor> {
-    let params = broadcast_params(entry, a, b)?;
-    let out = Tensor::empty(a.gpu(), entry, a.shape(), DType::F32)?;
+/// Runs `entry` over a new tensor of `shape`, one invocation per element.
+fn run(
+    entry: &'static str,
+    params: &Params,
+    a: &Tensor,
+    b: &Tensor,
+    shape: &[usize],
+) -> Result<Tensor> {
+    let out = Tensor::empty(a.gpu(), entry, shape, DType::F32)?;
+    let groups = per_element(a.gpu(), out.numel())?;
     launch(
         a.gpu(),
         &shaders::ELEMENTWISE,
         entry,
-        &params,
+        params,
         &[a, b, &out],
-        per_element(a.gpu(), a.numel())?,
+        groups,
     )?;
     Ok(out)
+}
+
+fn binary(entry: &'static str, a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    run(entry, &broadcast_params(entry, a, b)?, a, b, a.shape())
 }
 
 /// a + b, b of a's shape or [C] for an [N, C, ...] a.
@@ -79,16 +90,7 @@ fn unary(entry: &'static str, a: &Tensor, alpha: f32, beta: f32) -> Result<Tenso
         beta,
         ..Params::default()
     };
-    let out = Tensor::empty(a.gpu(), entry, a.shape(), DType::F32)?;
-    launch(
-        a.gpu(),
-        &shaders::ELEMENTWISE,
-        entry,
-        &params,
-        &[a, a, &out],
-        per_element(a.gpu(), a.numel())?,
-    )?;
-    Ok(out)
+    run(entry, &params, a, a, a.shape())
 }
 
 /// alpha * a + beta.
@@ -112,27 +114,6 @@ pub fn relu_backward(out: &Tensor, grad: &Tensor) -> Result<Tensor> {
     binary("relu_backward", out, grad)
 }
 
-/// dst += alpha * src, in place.
-pub fn accumulate(dst: &Tensor, src: &Tensor, alpha: f32) -> Result<()> {
-    let op = "accumulate";
-    if dst.shape() != src.shape() {
-        return shape_err(op, format!("{:?} += {:?}", dst.shape(), src.shape()));
-    }
-    let params = Params {
-        count: dim(op, dst.numel())?,
-        alpha,
-        ..Params::default()
-    };
-    launch(
-        dst.gpu(),
-        &shaders::ELEMENTWISE,
-        op,
-        &params,
-        &[src, src, dst],
-        per_element(dst.gpu(), dst.numel())?,
-    )
-}
-
 /// 1 / sqrt(a + shift).
 pub fn inv_sqrt(a: &Tensor, shift: f32) -> Result<Tensor> {
     unary("inv_sqrt", a, 1.0, shift)
@@ -147,19 +128,11 @@ pub fn spread(scalar: &Tensor, shape: &[usize], alpha: f32) -> Result<Tensor> {
             format!("expected one element, got {:?}", scalar.shape()),
         );
     }
-    let out = Tensor::empty(scalar.gpu(), op, shape, DType::F32)?;
+    let count: usize = shape.iter().product();
     let params = Params {
-        count: dim(op, out.numel())?,
+        count: dim(op, count)?,
         alpha,
         ..Params::default()
     };
-    launch(
-        scalar.gpu(),
-        &shaders::ELEMENTWISE,
-        op,
-        &params,
-        &[scalar, scalar, &out],
-        per_element(scalar.gpu(), out.numel())?,
-    )?;
-    Ok(out)
+    run(op, &params, scalar, scalar, shape)
 }
