@@ -5,6 +5,8 @@
 //   softmax cross-entropy over the K classes of a row: logsumexp(x) - x[class].
 // Backward: upstream[0] * scale (1 / count for a mean, 1 for a sum) times the
 // derivative w.r.t. x.
+// The element-wise losses optionally weigh each term (forward and backward)
+// by weights[i]: loss = scale * sum_i w_i l_i.
 
 struct Params {
     count: u32,
@@ -13,14 +15,17 @@ struct Params {
     scale: f32,
     // the class targets hold i32 rather than u32
     targets_i32: u32,
+    // weights[i] multiplies element i (smooth-L1, BCE); else no weights
+    weighted: u32,
 }
 
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> x: array<f32>;
 @group(0) @binding(2) var<storage, read> targets: array<f32>;
-@group(0) @binding(3) var<storage, read> class_of: array<u32>;
-@group(0) @binding(4) var<storage, read> upstream: array<f32>;
-@group(0) @binding(5) var<storage, read_write> dst: array<f32>;
+@group(0) @binding(3) var<storage, read> weights: array<f32>;
+@group(0) @binding(4) var<storage, read> class_of: array<u32>;
+@group(0) @binding(5) var<storage, read> upstream: array<f32>;
+@group(0) @binding(6) var<storage, read_write> dst: array<f32>;
 
 fn linear_id(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
     return gid.x + gid.y * groups.x * 256u;
@@ -30,6 +35,14 @@ fn factor() -> f32 {
     return upstream[0] * p.scale;
 }
 
+// 1 without weights (an exact no-op on the unweighted terms)
+fn weight(i: u32) -> f32 {
+    if p.weighted == 0u {
+        return 1.0;
+    }
+    return weights[i];
+}
+
 @compute @workgroup_size(256)
 fn smooth_l1(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = linear_id(gid, groups);
@@ -37,7 +50,7 @@ fn smooth_l1(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
         return;
     }
     let d = abs(x[i] - targets[i]);
-    dst[i] = select(d - 0.5 * p.beta, 0.5 * d * d / p.beta, d < p.beta);
+    dst[i] = select(d - 0.5 * p.beta, 0.5 * d * d / p.beta, d < p.beta) * weight(i);
 }
 
 @compute @workgroup_size(256)
@@ -47,7 +60,7 @@ fn smooth_l1_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(nu
         return;
     }
     let d = x[i] - targets[i];
-    dst[i] = select(sign(d), d / p.beta, abs(d) < p.beta) * factor();
+    dst[i] = select(sign(d), d / p.beta, abs(d) < p.beta) * factor() * weight(i);
 }
 
 @compute @workgroup_size(256)
@@ -57,7 +70,7 @@ fn bce_logits(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
         return;
     }
     let v = x[i];
-    dst[i] = max(v, 0.0) - v * targets[i] + log(1.0 + exp(-abs(v)));
+    dst[i] = (max(v, 0.0) - v * targets[i] + log(1.0 + exp(-abs(v)))) * weight(i);
 }
 
 @compute @workgroup_size(256)
@@ -66,7 +79,7 @@ fn bce_logits_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(n
     if i >= p.count {
         return;
     }
-    dst[i] = (1.0 / (1.0 + exp(-x[i])) - targets[i]) * factor();
+    dst[i] = (1.0 / (1.0 + exp(-x[i])) - targets[i]) * factor() * weight(i);
 }
 
 // The target class of a row; a negative i32 maps past the last class.

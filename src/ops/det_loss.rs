@@ -3,6 +3,12 @@
 //! objectness), softmax cross-entropy over classes (box classifier). Per-element
 //! terms are summed by the fixed-order reduction of `reduce`, so the loss is
 //! deterministic. A class target out of range gives a NaN loss.
+//!
+//! The element-wise losses take optional per-element weights (f32, the input's
+//! shape): the loss is then `scale * sum_i w_i l_i` (scale 1 / count for a
+//! mean, 1 for a sum), so a loss over a subset of the elements (say an RPN's
+//! sampled anchors) needs no gather: weights 1 / subset size on the subset and
+//! 0 elsewhere, with `Reduction::Sum`, give the subset's mean.
 
 use crate::error::{shape_err, Result};
 use crate::ops::reduce::sum_scaled;
@@ -18,6 +24,7 @@ struct Params {
     beta: f32,
     scale: f32,
     targets_i32: u32,
+    weighted: u32,
 }
 
 /// How the per-element (per-row for cross-entropy) losses are combined.
@@ -57,6 +64,7 @@ fn elementwise_params(
     loss: Elementwise,
     x: &Tensor,
     targets: &Tensor,
+    weights: Option<&Tensor>,
     reduction: Reduction,
 ) -> Result<Params> {
     x.expect_dtype(op, DType::F32)?;
@@ -66,6 +74,17 @@ fn elementwise_params(
             op,
             format!("input {:?} vs targets {:?}", x.shape(), targets.shape()),
         );
+    }
+    if let Some(w) = weights {
+        if w.shape() != x.shape() {
+            return shape_err(
+                op,
+                format!("input {:?} vs weights {:?}", x.shape(), w.shape()),
+            );
+        }
+        if w.dtype() != DType::F32 {
+            return shape_err(op, format!("weights must be F32, got {:?}", w.dtype()));
+        }
     }
     let beta = match loss {
         Elementwise::SmoothL1 { beta } if beta.is_nan() || beta < 0.0 => {
@@ -78,26 +97,29 @@ fn elementwise_params(
         count: dim(op, x.numel())?,
         beta,
         scale: reduction.scale(x.numel()),
+        weighted: weights.is_some().into(),
         ..Params::default()
     })
 }
 
-/// The reduced loss ([1]) between `x` and same-shape `targets`.
+/// The reduced loss ([1]) between `x` and same-shape `targets`, each term
+/// multiplied by its element of `weights` (the shape of `x`) when given.
 pub fn elementwise_loss(
     loss: Elementwise,
     x: &Tensor,
     targets: &Tensor,
+    weights: Option<&Tensor>,
     reduction: Reduction,
 ) -> Result<Tensor> {
     let op = loss.entry();
-    let params = elementwise_params(op, loss, x, targets, reduction)?;
+    let params = elementwise_params(op, loss, x, targets, weights, reduction)?;
     let terms = Tensor::empty(x.gpu(), op, x.shape(), DType::F32)?;
     launch(
         x.gpu(),
         &shaders::DET_LOSS,
         op,
         &params,
-        &[x, targets, x, x, &terms],
+        &[x, targets, weights.unwrap_or(x), x, x, &terms],
         per_element(x.gpu(), x.numel())?,
     )?;
     sum_scaled(&terms, params.scale)
@@ -108,6 +130,7 @@ pub fn elementwise_loss_backward(
     loss: Elementwise,
     x: &Tensor,
     targets: &Tensor,
+    weights: Option<&Tensor>,
     reduction: Reduction,
     grad: &Tensor,
 ) -> Result<Tensor> {
@@ -115,7 +138,7 @@ pub fn elementwise_loss_backward(
         Elementwise::SmoothL1 { .. } => "smooth_l1_backward",
         Elementwise::BceWithLogits => "bce_logits_backward",
     };
-    let params = elementwise_params(op, loss, x, targets, reduction)?;
+    let params = elementwise_params(op, loss, x, targets, weights, reduction)?;
     single_value(op, grad)?;
     let out = Tensor::empty(x.gpu(), op, x.shape(), DType::F32)?;
     launch(
@@ -123,7 +146,7 @@ pub fn elementwise_loss_backward(
         &shaders::DET_LOSS,
         op,
         &params,
-        &[x, targets, x, grad, &out],
+        &[x, targets, weights.unwrap_or(x), x, grad, &out],
         per_element(x.gpu(), x.numel())?,
     )?;
     Ok(out)
@@ -186,7 +209,7 @@ pub fn cross_entropy(logits: &Tensor, classes: &Tensor, reduction: Reduction) ->
         &shaders::DET_LOSS,
         op,
         &params,
-        &[logits, logits, classes, logits, &terms],
+        &[logits, logits, logits, classes, logits, &terms],
         per_element(logits.gpu(), rows)?,
     )?;
     sum_scaled(&terms, params.scale)
@@ -208,7 +231,7 @@ pub fn cross_entropy_backward(
         &shaders::DET_LOSS,
         op,
         &params,
-        &[logits, logits, classes, grad, &out],
+        &[logits, logits, logits, classes, grad, &out],
         per_element(logits.gpu(), logits.shape()[0])?,
     )?;
     Ok(out)
