@@ -33,6 +33,20 @@ pub enum Error {
         path: std::path::PathBuf,
         msg: String,
     },
+    #[error(transparent)]
+    Data(Box<crate::data::error::DataError>),
+    /// Training cannot go on (a non-finite loss, no data); the message says where and why.
+    #[error("training stopped: {0}")]
+    Training(String),
+}
+
+impl From<crate::data::error::DataError> for Error {
+    fn from(e: crate::data::error::DataError) -> Self {
+        match e {
+            crate::data::error::DataError::Gpu(inner) => inner,
+            other => Error::Data(Box::new(other)),
+        }
+    }
 }
 
 /// Result alias of the engine.

@@ -11,6 +11,7 @@ pub mod nn;
 pub mod ops;
 pub mod shaders;
 pub mod tensor;
+pub mod train;
 
 pub use error::{Error, Result};
 pub use gpu::Gpu;

@@ -28,8 +28,8 @@ impl Adam {
         }
     }
 
-    /// One update of every parameter that has a gradient, with learning rate `lr`.
-    pub fn step(&mut self, params: &[Var], lr: f32) -> Result<()> {
+    /// Creates the zero moments of `params` unless they exist.
+    pub fn init_state(&mut self, params: &[Var]) -> Result<()> {
         if self.moments.is_empty() {
             self.moments = params
                 .iter()
@@ -43,6 +43,36 @@ impl Adam {
                 })
                 .collect::<Result<_>>()?;
         }
+        Ok(())
+    }
+
+    /// Per parameter: first and second moments and the update count (for
+    /// checkpoints; writing into the tensors restores them).
+    pub fn state(&self) -> Vec<(&Tensor, &Tensor, u32)> {
+        self.moments.iter().map(|s| (&s.m, &s.v, s.steps)).collect()
+    }
+
+    /// Restores the update counts saved from `state`.
+    pub fn set_steps(&mut self, steps: &[u32]) -> Result<()> {
+        if steps.len() != self.moments.len() {
+            return shape_err(
+                "adam",
+                format!(
+                    "{} step counts for {} parameters",
+                    steps.len(),
+                    self.moments.len()
+                ),
+            );
+        }
+        for (s, &n) in self.moments.iter_mut().zip(steps) {
+            s.steps = n;
+        }
+        Ok(())
+    }
+
+    /// One update of every parameter that has a gradient, with learning rate `lr`.
+    pub fn step(&mut self, params: &[Var], lr: f32) -> Result<()> {
+        self.init_state(params)?;
         if params.len() != self.moments.len() {
             return shape_err(
                 "adam",

@@ -191,11 +191,18 @@ impl<S: SampleSource + 'static> Loader<S> {
 
     /// Starts making the batches of `epoch`.
     pub fn epoch(&self, epoch: u64) -> Batches {
+        self.epoch_from(epoch, 0)
+    }
+
+    /// Starts making the batches of `epoch` from batch `first_batch` on (to
+    /// resume mid-epoch: the batches are the same as those of a full epoch).
+    pub fn epoch_from(&self, epoch: u64, first_batch: usize) -> Batches {
         let (tx, rx) = sync_channel(self.config.prefetch.max(1));
         let (source, pool, config) = (self.source.clone(), self.pool.clone(), self.config.clone());
         let order = self.order(epoch);
         std::thread::spawn(move || {
-            for (b, indices) in order.chunks(config.batch_size.max(1)).enumerate() {
+            let batches = order.chunks(config.batch_size.max(1)).enumerate();
+            for (b, indices) in batches.skip(first_batch) {
                 let first = b * config.batch_size.max(1);
                 let made: Result<Vec<(Sample, Option<Sample>)>> = pool.install(|| {
                     indices

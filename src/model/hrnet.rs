@@ -11,7 +11,7 @@ use crate::model::blocks::{Block, ConvBn};
 use crate::nn::{join, Entry, InitRng, Module};
 
 /// One stage: `modules` repeats of parallel branches with `blocks` BasicBlocks each.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StageConfig {
     pub modules: usize,
     pub blocks: usize,
@@ -20,7 +20,7 @@ pub struct StageConfig {
 }
 
 /// The backbone's shape.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct HrnetConfig {
     pub stem_width: usize,
     pub layer1_blocks: usize,

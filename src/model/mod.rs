@@ -1,10 +1,23 @@
-//! The ROPE network. So far: the HRNet backbone, and the CPU detection logic between the
-//! heads (`sampling`: matching and balanced sampling; `proposals`: RPN proposals, box-head
-//! detections, training targets).
+//! The ROPE network: configs, the HRNet backbone, the detector's heads, the
+//! CPU detection logic between them (`sampling`: matching and balanced
+//! sampling; `proposals`: RPN proposals, box-head detections, training
+//! targets), the training losses and inference.
 
 mod blocks;
+pub mod config;
+mod heads;
 pub mod hrnet;
+pub mod input;
+mod losses;
+pub mod object;
+mod predict;
 pub mod proposals;
+pub mod rope;
 pub mod sampling;
 
+pub use config::{RopeConfig, Variant};
 pub use hrnet::{Hrnet, HrnetConfig, StageConfig};
+pub use losses::{ImageTargets, Losses};
+pub use object::ObjectModel;
+pub use predict::Detection;
+pub use rope::Rope;

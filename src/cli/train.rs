@@ -1,0 +1,101 @@
+//! `rope-gpu train`: train (or resume) a ROPE model.
+
+use std::path::PathBuf;
+
+use rope_gpu::model::{RopeConfig, Variant};
+use rope_gpu::train::{train, TrainOptions};
+
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    /// BOP dataset root: its `train` split trains, its `test` split (if any) validates.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Object id to train for (one model per object).
+    #[arg(long)]
+    pub obj: u32,
+    /// Network size: faithful (the paper's HRNet-W32), cpu (trains on lavapipe),
+    /// tiny (tests), or a JSON config file.
+    #[arg(long, default_value = "cpu")]
+    pub config: String,
+    /// full (three heads + OBA), mv1 (head 1 only, OBA), mv2 (head 1 only, no OBA).
+    #[arg(long, value_enum, default_value_t = Variant::Full)]
+    pub variant: Variant,
+    /// Training steps; the learning-rate schedule is scaled to this length.
+    #[arg(long, default_value_t = 5000)]
+    pub steps: usize,
+    /// Output folder: checkpoint, train_log.jsonl, weights.safetensors.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Clean images per step (each followed by its OBA copy unless mv2).
+    #[arg(long, default_value_t = 2)]
+    pub batch: usize,
+    /// Base learning rate of Adam (the paper's 2e-4).
+    #[arg(long, default_value_t = 2e-4)]
+    pub lr: f32,
+    /// Seed of the initialisation, data order, augmentation and sampling.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Write a checkpoint every this many steps (and at the end).
+    #[arg(long, default_value_t = 200)]
+    pub checkpoint_every: usize,
+    /// Validate on the test split every this many steps (0: only at the end).
+    #[arg(long, default_value_t = 500)]
+    pub validate_every: usize,
+    /// Test images used for each validation.
+    #[arg(long, default_value_t = 16)]
+    pub validation_images: usize,
+    /// Continue from the checkpoint in --out (same seed, same data order, same optimiser state).
+    #[arg(long)]
+    pub resume: bool,
+    /// Data-loading threads.
+    #[arg(long, default_value_t = 2)]
+    pub workers: usize,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(args: TrainArgs) -> Result<(), Box<dyn std::error::Error>> {
+    let mut config = RopeConfig::named_or_file(&args.config)?;
+    config.variant = args.variant;
+    let gpu = rope_gpu::Gpu::shared()?;
+    let opts = TrainOptions {
+        data: args.data,
+        obj_id: args.obj,
+        config,
+        steps: args.steps,
+        out: args.out,
+        batch: args.batch,
+        seed: args.seed,
+        lr: args.lr,
+        checkpoint_every: args.checkpoint_every,
+        validate_every: args.validate_every,
+        validation_images: args.validation_images,
+        resume: args.resume,
+        workers: args.workers,
+        progress: !args.quiet,
+    };
+    let summary = train(&gpu, &opts)?;
+    let show = |parts: &[(String, f32)]| {
+        parts
+            .iter()
+            .map(|(n, v)| format!("{n} {v:.4}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    println!("first step: {}", show(&summary.first));
+    println!("last step:  {}", show(&summary.last));
+    if let Some(v) = &summary.validation {
+        println!(
+            "validation on {} images: detection rate {:.3}, head-1 landmark error {:.2} px",
+            v.images, v.detection_rate, v.landmark_error_px
+        );
+    }
+    println!(
+        "{} steps in {:.0} s; weights: {}",
+        summary.steps,
+        summary.seconds,
+        summary.weights.display()
+    );
+    Ok(())
+}

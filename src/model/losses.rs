@@ -1,0 +1,230 @@
+//! The seven training losses of ROPE (ROPE-SPEC section 2): RPN objectness and
+//! box, box classifier and regression, and one JSD heatmap loss per keypoint
+//! head. The GPU runs the network; the sampling between the heads (anchor and
+//! RoI matching, proposals) runs on the CPU from one readback of the RPN.
+
+use rand::Rng;
+
+use crate::autograd::Var;
+use crate::data::targets::{roi_targets, GRID};
+use crate::error::Result;
+use crate::geometry::boxes::BoxXyxy;
+use crate::model::input::NetworkInput;
+use crate::model::proposals::{
+    box_head_targets, rpn_head_layout, rpn_proposals, rpn_targets, ProposalConfig,
+};
+use crate::model::rope::{Rope, BOX_POOL, KEYPOINT_POOL};
+use crate::ops::det_loss::Reduction;
+use crate::ops::roi_align::roi_boxes;
+use crate::tensor::Tensor;
+
+/// torchvision's smooth-L1 beta for both box losses.
+const BOX_BETA: f32 = 1.0 / 9.0;
+
+/// The ground truth of one image, in network-input pixels.
+#[derive(Clone, Debug)]
+pub struct ImageTargets {
+    pub bbox: BoxXyxy,
+    pub landmarks: Vec<[f64; 2]>,
+}
+
+/// Named loss parts, each [1]; the total is their sum.
+pub struct Losses {
+    pub parts: Vec<(String, Var)>,
+}
+
+impl Losses {
+    pub fn total(&self) -> Result<Var> {
+        let mut parts = self.parts.iter().map(|(_, v)| v.clone());
+        let first = parts.next().expect("losses have parts");
+        parts.try_fold(first, |sum, v| sum.add(&v))
+    }
+}
+
+impl Rope {
+    /// The losses of one training batch (`targets[n]` belongs to image n);
+    /// `rng` drives the anchor and RoI sampling.
+    pub fn losses(
+        &self,
+        input: &NetworkInput,
+        targets: &[ImageTargets],
+        rng: &mut impl Rng,
+    ) -> Result<Losses> {
+        let gpu = input.pixels.gpu();
+        let features = self.features(&Var::constant(input.pixels.clone()), true)?;
+        let [n, _, h, w] = features.value().dims4("rope_losses")?;
+        let [_, _, ih, iw] = input.pixels.dims4("rope_losses")?;
+        let anchors = self.anchors.grid_anchors(h, w, ih / h, iw / w);
+        let a = self.anchors.anchors_per_location();
+        let (objectness, deltas) = self.rpn.forward(&features)?;
+        let (obj_host, deltas_host) = (objectness.value().to_vec()?, deltas.value().to_vec()?);
+
+        // RPN: targets laid out as the head's [N, A, h, w] and [N, 4A, h, w].
+        let plane = a * h * w;
+        let mut obj_target = vec![0.0; n * plane];
+        let mut obj_weight = vec![0.0; n * plane];
+        let mut box_target = vec![0.0; 4 * n * plane];
+        let mut box_weight = vec![0.0; 4 * n * plane];
+        let mut proposals = Vec::with_capacity(n);
+        let mut samples = Vec::with_capacity(n);
+        let cfg = ProposalConfig {
+            pre_nms_top_n: self.config.rpn.pre_nms_train,
+            post_nms_top_n: self.config.rpn.post_nms_train,
+            ..ProposalConfig::train()
+        };
+        for (i, t) in targets.iter().enumerate() {
+            let (scores, image_deltas) = rpn_head_layout(
+                &obj_host[i * plane..(i + 1) * plane],
+                &deltas_host[i * 4 * plane..(i + 1) * 4 * plane],
+                a,
+                h,
+                w,
+            );
+            let size = (input.sizes[i].0 as f32, input.sizes[i].1 as f32);
+            let found = rpn_proposals(&scores, &image_deltas, &anchors, size, &cfg);
+            proposals.push(found.into_iter().map(|(b, _)| b).collect::<Vec<_>>());
+            let rpn = &self.config.rpn;
+            samples.push(rpn_targets(
+                &anchors,
+                &[t.bbox],
+                rpn.batch_per_image,
+                rpn.positive_fraction,
+                rng,
+            ));
+        }
+        // Both RPN losses are normalised by the anchors sampled in the whole batch.
+        let total: usize = samples.iter().map(|s| s.len()).sum();
+        for (i, sample) in samples.iter_mut().enumerate() {
+            sample.normalise_over(total);
+            for anchor in 0..anchors.len() {
+                let (loc, ai) = (anchor / a, anchor % a);
+                let at = i * plane + ai * h * w + loc;
+                obj_target[at] = sample.objectness_target[anchor];
+                obj_weight[at] = sample.objectness_weight[anchor];
+                for c in 0..4 {
+                    let at = (i * 4 * a + ai * 4 + c) * h * w + loc;
+                    box_target[at] = sample.box_target[anchor][c];
+                    box_weight[at] = sample.box_weight[anchor];
+                }
+            }
+        }
+        let upload = |v: &[f32], like: &Var| Tensor::from_f32(gpu, v, like.shape());
+        let mut parts = vec![
+            (
+                "rpn_objectness".to_string(),
+                objectness.weighted_bce_with_logits(
+                    &upload(&obj_target, &objectness)?,
+                    &upload(&obj_weight, &objectness)?,
+                    Reduction::Sum,
+                )?,
+            ),
+            (
+                "rpn_box".to_string(),
+                deltas.weighted_smooth_l1(
+                    &upload(&box_target, &deltas)?,
+                    &upload(&box_weight, &deltas)?,
+                    BOX_BETA,
+                    Reduction::Sum,
+                )?,
+            ),
+        ];
+
+        // Box head on the sampled proposals (GT boxes appended).
+        let mut rois = Vec::new();
+        let mut labels = Vec::new();
+        let mut regression = Vec::new();
+        let mut regression_weight = Vec::new();
+        let mut keypoint_rois = Vec::new();
+        let mut keypoint_gt = Vec::new();
+        let mut samples = Vec::with_capacity(n);
+        for (found, t) in proposals.iter().zip(targets) {
+            samples.push(box_head_targets(
+                found,
+                &[t.bbox],
+                self.config.box_head.batch_per_image,
+                self.config.box_head.positive_fraction,
+                rng,
+            ));
+        }
+        let total: usize = samples.iter().map(|s| s.len()).sum();
+        for (i, sample) in samples.iter_mut().enumerate() {
+            sample.normalise_over(total);
+            let cap = self.config.keypoints.rois_per_image.unwrap_or(usize::MAX);
+            for (k, roi) in sample.rois.iter().enumerate() {
+                let indexed = [i as f32, roi[0], roi[1], roi[2], roi[3]];
+                rois.push(indexed);
+                labels.push(sample.labels[k]);
+                regression.push(sample.regression[k]);
+                regression_weight.push(sample.box_weight[k]);
+                if sample.labels[k] == 1 && keypoint_gt.iter().filter(|&&g| g == i).count() < cap {
+                    keypoint_rois.push(indexed);
+                    keypoint_gt.push(i);
+                }
+            }
+        }
+        let r = rois.len();
+        let boxes = roi_boxes(gpu, &rois, n)?;
+        let (class_logits, box_deltas) = self
+            .box_head
+            .forward(&features.roi_align(&boxes, BOX_POOL)?)?;
+        let mut reg_target = vec![0.0; r * 8];
+        let mut reg_weight = vec![0.0; r * 8];
+        // Only the object class's deltas (columns 4..8) regress.
+        for (k, (d, &weight)) in regression.iter().zip(&regression_weight).enumerate() {
+            reg_target[k * 8 + 4..k * 8 + 8].copy_from_slice(d);
+            reg_weight[k * 8 + 4..k * 8 + 8].fill(weight);
+        }
+        parts.push((
+            "box_classifier".to_string(),
+            class_logits.cross_entropy(&Tensor::from_u32(gpu, &labels, &[r])?, Reduction::Mean)?,
+        ));
+        parts.push((
+            "box_regression".to_string(),
+            box_deltas.weighted_smooth_l1(
+                &upload(&reg_target, &box_deltas)?,
+                &upload(&reg_weight, &box_deltas)?,
+                BOX_BETA,
+                Reduction::Sum,
+            )?,
+        ));
+
+        // Keypoint heads on the positive RoIs, each against its own sigma.
+        let heads = self.keypoint_heads.len();
+        let landmarks = self.config.keypoints.landmarks;
+        if keypoint_rois.is_empty() {
+            for h in 0..heads {
+                let zero = Var::constant(Tensor::zeros(gpu, &[1])?);
+                parts.push((format!("keypoint_{}", h + 1), zero));
+            }
+            return Ok(Losses { parts });
+        }
+        let k = keypoint_rois.len();
+        let map = GRID * GRID;
+        let mut maps = vec![vec![0.0f32; k * landmarks * map]; heads];
+        let mut mask = vec![0u32; k * landmarks];
+        for (j, (roi, &i)) in keypoint_rois.iter().zip(&keypoint_gt).enumerate() {
+            let roi = [roi[1], roi[2], roi[3], roi[4]].map(f64::from);
+            let (iw, ih) = (input.sizes[i].0 as u32, input.sizes[i].1 as u32);
+            let t = roi_targets(&targets[i].landmarks, roi, iw, ih);
+            for (l, &valid) in t.valid.iter().enumerate() {
+                mask[j * landmarks + l] = valid as u32;
+            }
+            for (head, out) in maps.iter_mut().enumerate() {
+                let src = &t.maps[head * landmarks * map..(head + 1) * landmarks * map];
+                out[j * landmarks * map..(j + 1) * landmarks * map].copy_from_slice(src);
+            }
+        }
+        let shape = [k, landmarks, GRID, GRID];
+        let mask = Tensor::from_u32(gpu, &mask, &[k * landmarks])?;
+        let pooled = features.roi_align(&roi_boxes(gpu, &keypoint_rois, n)?, KEYPOINT_POOL)?;
+        for (h, head) in self.keypoint_heads.iter().enumerate() {
+            let logits = head.forward(&pooled)?;
+            let target = Tensor::from_f32(gpu, &maps[h], &shape)?;
+            parts.push((
+                format!("keypoint_{}", h + 1),
+                logits.jsd_loss(&target, &mask)?,
+            ));
+        }
+        Ok(Losses { parts })
+    }
+}

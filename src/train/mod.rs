@@ -1,0 +1,336 @@
+//! The training loop (ROPE-SPEC sections 2, 4 and 6): batches of N clean
+//! images and their N OBA copies, the seven losses summed, Adam with the
+//! spec's warm-up and step decay scaled to the run, a JSONL log of every loss
+//! part, periodic validation, atomic checkpoints and a bit-for-bit `--resume`.
+
+mod checkpoint;
+mod validate;
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::autograd::Adam;
+use crate::data::augment::AugmentConfig;
+use crate::data::bop::{BopDataset, Filter};
+use crate::data::loader::{BopSource, Loader, LoaderConfig};
+use crate::data::oba::ObaConfig;
+use crate::data::sample::Sample;
+use crate::error::{Error, Result};
+use crate::gpu::Gpu;
+use crate::model::input::prepare;
+use crate::model::{ImageTargets, ObjectModel, Rope, RopeConfig};
+use crate::nn::Module;
+use crate::ops::optim::{AdamConfig, LrSchedule};
+
+pub use checkpoint::{load_checkpoint, save_checkpoint, CHECKPOINT_FILE};
+pub use validate::{validate, Validation};
+
+/// Everything a run needs.
+#[derive(Clone, Debug)]
+pub struct TrainOptions {
+    /// BOP dataset root (its `train` split trains, `test` validates).
+    pub data: PathBuf,
+    pub obj_id: u32,
+    pub config: RopeConfig,
+    pub steps: usize,
+    pub out: PathBuf,
+    /// Clean images per step (each gets an OBA copy unless the variant is MV2).
+    pub batch: usize,
+    pub seed: u64,
+    pub lr: f32,
+    pub checkpoint_every: usize,
+    /// Validate every this many steps (0: only at the end).
+    pub validate_every: usize,
+    /// Test images used for validation.
+    pub validation_images: usize,
+    pub resume: bool,
+    pub workers: usize,
+    pub progress: bool,
+}
+
+/// What a run did.
+#[derive(Clone, Debug)]
+pub struct TrainSummary {
+    pub steps: usize,
+    /// Loss parts of the first and last step of this run.
+    pub first: Vec<(String, f32)>,
+    pub last: Vec<(String, f32)>,
+    pub seconds: f64,
+    pub weights: PathBuf,
+    pub validation: Option<Validation>,
+}
+
+/// The final weights file in the output folder.
+pub const WEIGHTS_FILE: &str = "weights.safetensors";
+/// The log of every step.
+pub const LOG_FILE: &str = "train_log.jsonl";
+
+/// Milestones of the faithful schedule (epochs 60, 120, 170 of 200) as
+/// fractions of the run.
+const MILESTONES: [f64; 3] = [0.3, 0.6, 0.85];
+
+/// The sample's targets in network pixels.
+fn targets(sample: &Sample, scale: f64) -> ImageTargets {
+    ImageTargets {
+        bbox: sample.bbox.map(|v| (v * scale) as f32),
+        landmarks: sample
+            .landmarks_2d
+            .iter()
+            .map(|p| [p[0] * scale, p[1] * scale])
+            .collect(),
+    }
+}
+
+/// The schedule of a run of `steps` steps with `per_epoch` batches per epoch.
+fn schedule(lr: f32, steps: usize, per_epoch: usize) -> LrSchedule {
+    let epochs = steps as f64 / per_epoch as f64;
+    let milestones: Vec<usize> = MILESTONES
+        .iter()
+        .map(|f| ((f * epochs).round() as usize).max(1))
+        .collect();
+    LrSchedule {
+        base_lr: lr,
+        ..LrSchedule::rope(per_epoch, &milestones)
+    }
+}
+
+/// Trains (or resumes) as `opts` says; writes checkpoints, the log and the
+/// final weights into `opts.out`.
+pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
+    let started = Instant::now();
+    let dataset = BopDataset::open(&opts.data)?;
+    let object = ObjectModel::from_dataset(&dataset, opts.obj_id, opts.config.keypoints.landmarks)?;
+    let filter = Filter {
+        obj_id: Some(opts.obj_id),
+        ..Filter::default()
+    };
+    let split = dataset.split("train", &filter)?;
+    if split.instances.is_empty() {
+        return Err(Error::Training(format!(
+            "{}: no training images of object {}",
+            opts.data.join("train").display(),
+            opts.obj_id
+        )));
+    }
+    let validation_split = dataset
+        .splits()?
+        .contains(&"test".to_string())
+        .then(|| dataset.split("test", &filter))
+        .transpose()?;
+    let landmarks = BTreeMap::from([(opts.obj_id, object.landmarks_3d.clone())]);
+    // Our rendered scenes look like the test scenes, so they are not the
+    // spec's close-up renderings that augmentation first shrinks.
+    let source = BopSource::new(split, landmarks, Some(AugmentConfig::default()), false)?;
+    let loader = Loader::new(
+        source,
+        LoaderConfig {
+            batch_size: opts.batch,
+            seed: opts.seed,
+            shuffle: true,
+            workers: opts.workers,
+            prefetch: 2,
+            oba: if opts.config.variant.oba() {
+                ObaConfig::default()
+            } else {
+                ObaConfig::disabled()
+            },
+        },
+    )?;
+    let per_epoch = loader.batches_per_epoch();
+    let lr = schedule(opts.lr, opts.steps, per_epoch);
+    std::fs::create_dir_all(&opts.out).map_err(|e| Error::File {
+        path: opts.out.clone(),
+        msg: e.to_string(),
+    })?;
+
+    let checkpoint_path = opts.out.join(CHECKPOINT_FILE);
+    let mut adam = Adam::new(AdamConfig::default());
+    let (model, start) = if opts.resume && checkpoint_path.exists() {
+        let (model, step) = load_checkpoint(gpu, &checkpoint_path, &mut adam)?;
+        if model.config != opts.config {
+            return Err(Error::Training(format!(
+                "{}: the checkpoint's config differs from --config",
+                checkpoint_path.display()
+            )));
+        }
+        (model, step)
+    } else {
+        (Rope::new(gpu, &opts.config, opts.seed)?, 0)
+    };
+    let params: Vec<_> = model.parameters().into_iter().map(|(_, v)| v).collect();
+    adam.init_state(&params)?;
+    let mut log = open_log(&opts.out.join(LOG_FILE), start)?;
+    let mut metadata = BTreeMap::from([
+        ("seed".to_string(), opts.seed.to_string()),
+        ("data".to_string(), opts.data.display().to_string()),
+    ]);
+    object.to_metadata(&mut metadata);
+
+    let bar = progress_bar(opts, start);
+    let (mut first, mut last) = (Vec::new(), Vec::new());
+    let mut epoch_batches = None;
+    let mut window = Instant::now();
+    for step in start..opts.steps {
+        let (epoch, index) = (step / per_epoch, step % per_epoch);
+        if index == 0 || epoch_batches.is_none() {
+            epoch_batches = Some(loader.epoch_from(epoch as u64, index));
+        }
+        let batch = epoch_batches
+            .as_mut()
+            .and_then(|b| b.next())
+            .ok_or_else(|| Error::Training(format!("step {step}: the loader ran dry")))??;
+        let images: Vec<_> = batch.iter().map(|s| &s.image).collect();
+        let input = prepare(gpu, &images, model.config.input_scale)?;
+        let image_targets: Vec<_> = batch.iter().map(|s| targets(s, input.scale)).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(
+            opts.seed ^ (step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+        );
+        let losses = model.losses(&input, &image_targets, &mut rng)?;
+        let total = losses.total()?;
+        let parts: Vec<(String, f32)> = losses
+            .parts
+            .iter()
+            .map(|(name, v)| Ok((name.clone(), v.value().item()?)))
+            .collect::<Result<_>>()?;
+        if parts.iter().any(|(_, v)| !v.is_finite()) {
+            let saved = if checkpoint_path.exists() {
+                checkpoint_path.display().to_string()
+            } else {
+                "none yet".to_string()
+            };
+            return Err(Error::Training(format!(
+                "step {step}: non-finite loss {parts:?}; last good checkpoint: {saved}"
+            )));
+        }
+        total.backward()?;
+        let rate = lr.lr(epoch, index);
+        adam.step(&params, rate)?;
+        params.iter().for_each(|p| p.zero_grad());
+
+        let images_per_s = batch.len() as f64 / window.elapsed().as_secs_f64();
+        window = Instant::now();
+        write_log(&mut log, step, epoch, rate, &parts, images_per_s)?;
+        if first.is_empty() {
+            first = parts.clone();
+        }
+        bar.set_message(format!(
+            "loss {:.3} ({}) {images_per_s:.1} img/s",
+            parts.iter().map(|p| p.1).sum::<f32>(),
+            parts
+                .iter()
+                .map(|(n, v)| format!("{n} {v:.3}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+        bar.inc(1);
+        last = parts;
+        let done = step + 1;
+        if done % opts.checkpoint_every.max(1) == 0 || done == opts.steps {
+            save_checkpoint(&checkpoint_path, &model, &adam, done, &metadata)?;
+        }
+        if let Some(split) = &validation_split {
+            if opts.validate_every > 0 && done % opts.validate_every == 0 && done < opts.steps {
+                let v = validate(&model, split, &object, opts.validation_images)?;
+                write_validation(&mut log, done, &v)?;
+            }
+        }
+    }
+    bar.finish();
+    let validation = validation_split
+        .as_ref()
+        .map(|split| validate(&model, split, &object, opts.validation_images))
+        .transpose()?;
+    if let Some(v) = &validation {
+        write_validation(&mut log, opts.steps, v)?;
+    }
+    let weights = opts.out.join(WEIGHTS_FILE);
+    metadata.insert("steps".into(), opts.steps.to_string());
+    model.save(&weights, &metadata)?;
+    Ok(TrainSummary {
+        steps: opts.steps,
+        first,
+        last,
+        seconds: started.elapsed().as_secs_f64(),
+        weights,
+        validation,
+    })
+}
+
+fn progress_bar(opts: &TrainOptions, start: usize) -> indicatif::ProgressBar {
+    if !opts.progress {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(opts.steps as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "step {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}",
+        )
+        .expect("a valid template"),
+    );
+    bar.set_position(start as u64);
+    bar
+}
+
+fn file_err(path: &Path, e: std::io::Error) -> Error {
+    Error::File {
+        path: path.into(),
+        msg: e.to_string(),
+    }
+}
+
+/// The log, keeping only the lines of steps before `start` (a resumed run
+/// rewrites the steps after its checkpoint).
+fn open_log(path: &Path, start: usize) -> Result<std::fs::File> {
+    let kept: Vec<String> = match std::fs::read_to_string(path) {
+        Ok(text) => text
+            .lines()
+            .filter(|line| {
+                serde_json::from_str::<serde_json::Value>(line)
+                    .ok()
+                    .and_then(|v| v["step"].as_u64())
+                    .is_some_and(|s| (s as usize) < start)
+            })
+            .map(String::from)
+            .collect(),
+        Err(_) => Vec::new(),
+    };
+    let mut file = std::fs::File::create(path).map_err(|e| file_err(path, e))?;
+    for line in kept {
+        writeln!(file, "{line}").map_err(|e| file_err(path, e))?;
+    }
+    Ok(file)
+}
+
+fn write_log(
+    log: &mut std::fs::File,
+    step: usize,
+    epoch: usize,
+    lr: f32,
+    parts: &[(String, f32)],
+    images_per_s: f64,
+) -> Result<()> {
+    let mut line = serde_json::json!({
+        "step": step,
+        "epoch": epoch,
+        "lr": lr,
+        "loss": parts.iter().map(|p| p.1).sum::<f32>(),
+        "images_per_s": images_per_s,
+    });
+    for (name, v) in parts {
+        line[name] = (*v).into();
+    }
+    writeln!(log, "{line}").map_err(|e| file_err(Path::new(LOG_FILE), e))
+}
+
+fn write_validation(log: &mut std::fs::File, step: usize, v: &Validation) -> Result<()> {
+    let line = serde_json::json!({
+        "step": step,
+        "validation": v,
+    });
+    writeln!(log, "{line}").map_err(|e| file_err(Path::new(LOG_FILE), e))
+}
