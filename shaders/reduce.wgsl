@@ -42,13 +42,12 @@ fn term(i: u32, c: u32) -> f32 {
 @compute @workgroup_size(256)
 fn channel_reduce(@builtin(local_invocation_index) lane: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let c = wg.x + wg.y * groups.x;
-    let total = p.outer * p.inner;
     var acc = 0.0;
     if c < p.channels {
-        for (var j = lane; j < total; j += 256u) {
-            let o = j / p.inner;
-            let i = (o * p.channels + c) * p.inner + j % p.inner;
-            if i < p.count {
+        for (var o = 0u; o < p.outer; o++) {
+            let base = (o * p.channels + c) * p.inner;
+            let end = min(base + p.inner, p.count);
+            for (var i = base + lane; i < end; i += 256u) {
                 acc += term(i, c);
             }
         }

@@ -127,17 +127,18 @@ impl RopeConfig {
     }
 
     /// Sized to train on lavapipe with 2 CPU cores: half-resolution input,
-    /// a narrow two-stage HRNet, a 256-wide box MLP, 4-conv 32-wide heads and
-    /// at most 4 keypoint RoIs per image. Everything else as the paper.
+    /// a narrow two-stage HRNet with one block per branch, a 256-wide box
+    /// MLP, 4-conv 32-wide heads and at most 2 keypoint RoIs per image.
+    /// Everything else as the paper.
     pub fn cpu() -> Self {
         let mut c = Self::faithful();
         c.name = "cpu".into();
         c.input_scale = 0.5;
         c.backbone = HrnetConfig {
-            stem_width: 32,
+            stem_width: 16,
             layer1_blocks: 1,
             layer1_planes: 16,
-            stages: vec![stage(1, 2, &[16, 32]), stage(1, 2, &[16, 32, 64])],
+            stages: vec![stage(1, 1, &[16, 32]), stage(1, 1, &[16, 32, 64])],
         };
         c.rpn.pre_nms_train = 600;
         c.rpn.post_nms_train = 300;
@@ -145,14 +146,14 @@ impl RopeConfig {
         c.rpn.post_nms_test = 100;
         c.box_head = BoxHeadConfig {
             representation: 256,
-            batch_per_image: 64,
+            batch_per_image: 32,
             positive_fraction: 0.25,
         };
         c.keypoints = KeypointConfig {
             convs: 4,
             width: 32,
             landmarks: 11,
-            rois_per_image: Some(4),
+            rois_per_image: Some(2),
         };
         c
     }
