@@ -47,6 +47,9 @@ pub struct TrainArgs {
     /// Continue from the checkpoint in --out (same seed, same data order, same optimiser state).
     #[arg(long)]
     pub resume: bool,
+    /// Stop after this many steps of this call (checkpoint written); continue later with --resume.
+    #[arg(long)]
+    pub stop_after: Option<usize>,
     /// Data-loading threads.
     #[arg(long, default_value_t = 2)]
     pub workers: usize,
@@ -72,6 +75,7 @@ pub fn run(args: TrainArgs) -> Result<(), Box<dyn std::error::Error>> {
         validate_every: args.validate_every,
         validation_images: args.validation_images,
         resume: args.resume,
+        stop_after: args.stop_after,
         workers: args.workers,
         progress: !args.quiet,
     };

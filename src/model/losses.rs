@@ -50,6 +50,30 @@ impl Rope {
         targets: &[ImageTargets],
         rng: &mut impl Rng,
     ) -> Result<Losses> {
+        self.losses_from(input, targets, None, rng)
+    }
+
+    /// The losses with the box and keypoint heads fed `proposals` (per image)
+    /// instead of the RPN's. The RPN's proposals are not a differentiable
+    /// input of the heads' losses, so with them fixed the total loss is a
+    /// smooth function of every parameter: what a gradient check needs.
+    pub fn losses_with_proposals(
+        &self,
+        input: &NetworkInput,
+        targets: &[ImageTargets],
+        proposals: &[Vec<BoxXyxy>],
+        rng: &mut impl Rng,
+    ) -> Result<Losses> {
+        self.losses_from(input, targets, Some(proposals), rng)
+    }
+
+    fn losses_from(
+        &self,
+        input: &NetworkInput,
+        targets: &[ImageTargets],
+        fixed_proposals: Option<&[Vec<BoxXyxy>]>,
+        rng: &mut impl Rng,
+    ) -> Result<Losses> {
         let gpu = input.pixels.gpu();
         let features = self.features(&Var::constant(input.pixels.clone()), true)?;
         let [n, _, h, w] = features.value().dims4("rope_losses")?;
@@ -128,6 +152,10 @@ impl Rope {
                 )?,
             ),
         ];
+
+        if let Some(fixed) = fixed_proposals {
+            proposals = fixed.to_vec();
+        }
 
         // Box head on the sampled proposals (GT boxes appended).
         let mut rois = Vec::new();

@@ -49,6 +49,9 @@ pub struct TrainOptions {
     /// Test images used for validation.
     pub validation_images: usize,
     pub resume: bool,
+    /// Stop (with a checkpoint) once this many steps ran in this call, as if
+    /// interrupted: long runs in time-limited sessions, and resume tests.
+    pub stop_after: Option<usize>,
     pub workers: usize,
     pub progress: bool,
 }
@@ -56,11 +59,13 @@ pub struct TrainOptions {
 /// What a run did.
 #[derive(Clone, Debug)]
 pub struct TrainSummary {
+    /// Steps done so far (less than asked when stopped early).
     pub steps: usize,
     /// Loss parts of the first and last step of this run.
     pub first: Vec<(String, f32)>,
     pub last: Vec<(String, f32)>,
     pub seconds: f64,
+    /// The final weights, or the checkpoint when stopped early.
     pub weights: PathBuf,
     pub validation: Option<Validation>,
 }
@@ -121,7 +126,8 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         .splits()?
         .contains(&"test".to_string())
         .then(|| dataset.split("test", &filter))
-        .transpose()?;
+        .transpose()?
+        .filter(|split| !split.instances.is_empty());
     let landmarks = BTreeMap::from([(opts.obj_id, object.landmarks_3d.clone())]);
     // Our rendered scenes look like the test scenes, so they are not the
     // spec's close-up renderings that augmentation first shrinks.
@@ -175,7 +181,10 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
     let (mut first, mut last) = (Vec::new(), Vec::new());
     let mut epoch_batches = None;
     let mut window = Instant::now();
-    for step in start..opts.steps {
+    let end = opts
+        .stop_after
+        .map_or(opts.steps, |n| (start + n).min(opts.steps));
+    for step in start..end {
         let (epoch, index) = (step / per_epoch, step % per_epoch);
         if index == 0 || epoch_batches.is_none() {
             epoch_batches = Some(loader.epoch_from(epoch as u64, index));
@@ -230,7 +239,7 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         bar.inc(1);
         last = parts;
         let done = step + 1;
-        if done % opts.checkpoint_every.max(1) == 0 || done == opts.steps {
+        if done % opts.checkpoint_every.max(1) == 0 || done == end {
             save_checkpoint(&checkpoint_path, &model, &adam, done, &metadata)?;
         }
         if let Some(split) = &validation_split {
@@ -241,6 +250,16 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         }
     }
     bar.finish();
+    if end < opts.steps {
+        return Ok(TrainSummary {
+            steps: end,
+            first,
+            last,
+            seconds: started.elapsed().as_secs_f64(),
+            weights: checkpoint_path,
+            validation: None,
+        });
+    }
     let validation = validation_split
         .as_ref()
         .map(|split| validate(&model, split, &object, opts.validation_images))

@@ -1,0 +1,305 @@
+//! The whole ROPE model: analytic gradients against central finite
+//! differences in every part, save -> load -> identical outputs, and a
+//! training run resumed after an interruption matching an uninterrupted one.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use image::RgbImage;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rope_gpu::autograd::no_grad;
+use rope_gpu::data::builtin::builtin;
+use rope_gpu::data::synth::{synthesize, Background, SynthConfig, SynthObject};
+use rope_gpu::model::input::{prepare, NetworkInput};
+use rope_gpu::model::{ImageTargets, Rope, RopeConfig};
+use rope_gpu::nn::{self, Module};
+use rope_gpu::train::{train, TrainOptions, WEIGHTS_FILE};
+use rope_gpu::Gpu;
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("rope-gpu-model-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// Two seeded noise images of 128 x 96 (64 x 48 at the tiny config's scale)
+/// with a box and 11 landmarks inside it, in network pixels.
+fn batch(gpu: &Gpu) -> (NetworkInput, Vec<ImageTargets>) {
+    let mut state = 12345u32;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 17;
+        state ^= state << 5;
+        state
+    };
+    let images: Vec<RgbImage> = (0..2)
+        .map(|_| RgbImage::from_fn(128, 96, |_, _| image::Rgb([0, 1, 2].map(|_| next() as u8))))
+        .collect();
+    let refs: Vec<&RgbImage> = images.iter().collect();
+    let input = prepare(gpu, &refs, RopeConfig::tiny().input_scale).unwrap();
+    let targets = (0..2)
+        .map(|i| {
+            let o = 4.0 * i as f64;
+            ImageTargets {
+                bbox: [10.0 + o as f32, 8.0, 50.0, 40.0 - o as f32],
+                landmarks: (0..11)
+                    .map(|l| {
+                        [
+                            12.0 + o + 3.3 * l as f64,
+                            10.0 + 2.7 * ((l * 7) % 11) as f64,
+                        ]
+                    })
+                    .collect(),
+            }
+        })
+        .collect();
+    (input, targets)
+}
+
+/// Fixed proposals around and off the GT boxes.
+fn proposals() -> Vec<Vec<[f32; 4]>> {
+    let near = |o: f32| {
+        vec![
+            [9.0 + o, 7.0, 49.0, 41.0 - o],
+            [12.0, 10.0 + o, 52.0, 38.0],
+            [0.0, 0.0, 30.0, 30.0],
+            [30.0, 20.0, 62.0, 46.0],
+        ]
+    };
+    vec![near(0.0), near(4.0)]
+}
+
+fn total_loss(model: &Rope, input: &NetworkInput, targets: &[ImageTargets]) -> f32 {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    no_grad(|| {
+        let losses = model
+            .losses_with_proposals(input, targets, &proposals(), &mut rng)
+            .unwrap();
+        losses.total().unwrap().value().item().unwrap()
+    })
+}
+
+/// Directional derivatives of the total loss along a random unit direction
+/// per parameter tensor, by central differences. Heads: a step of 1% of the
+/// tensor's norm, within 3%. Backbone: the tiny config's 4-channel batch norms
+/// over two images make the loss strongly curved in these weights (at a 1%
+/// step the quotient is off by up to 2x and only converges as the step
+/// shrinks), so the step is 0.1% of the norm (at least 1e-4; heads: 1e-3), where f32 noise
+/// of the loss (~1e-6 over a change of ~1e-4) limits the quotient itself to
+/// about 5-10%: 10% allowed there.
+#[test]
+fn whole_model_gradients_match_finite_differences_in_every_part() {
+    let gpu = Gpu::shared().unwrap();
+    let model = Rope::new(&gpu, &RopeConfig::tiny(), 5).unwrap();
+    let (input, targets) = batch(&gpu);
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let losses = model
+        .losses_with_proposals(&input, &targets, &proposals(), &mut rng)
+        .unwrap();
+    assert_eq!(losses.parts.len(), 7);
+    losses.total().unwrap().backward().unwrap();
+    let params: BTreeMap<String, _> = model.parameters().into_iter().collect();
+    let checked = [
+        "backbone.conv1.weight",
+        "backbone.layer1.0.conv2.weight",
+        "backbone.stage2.0.branches.1.0.conv1.weight",
+        "backbone.stage2.0.fuse_layers.0.1.0.weight",
+        "rpn.head.conv.weight",
+        "rpn.head.cls_logits.weight",
+        "rpn.head.bbox_pred.bias",
+        "roi_heads.box_head.fc6.weight",
+        "roi_heads.box_predictor.cls_score.weight",
+        "roi_heads.box_predictor.bbox_pred.weight",
+        "roi_heads.keypoint_head1.conv_fcn1.weight",
+        "roi_heads.keypoint_head2.conv_fcn2.bias",
+        "roi_heads.keypoint_head3.conv_fcn1.weight",
+        "roi_heads.keypoint_predictor1.kps_score_lowres.weight",
+        "roi_heads.keypoint_predictor3.kps_score_lowres.bias",
+    ];
+    let mut dir_rng = ChaCha8Rng::seed_from_u64(11);
+    let mut failures: Vec<String> = Vec::new();
+    for name in checked {
+        let p = params
+            .get(name)
+            .unwrap_or_else(|| panic!("no parameter {name}"));
+        let theta = p.value().to_vec().unwrap();
+        let grad = p.grad().as_ref().expect("a gradient").to_vec().unwrap();
+        let mut d: Vec<f32> = theta
+            .iter()
+            .map(|_| rand::Rng::gen_range(&mut dir_rng, -1.0..1.0))
+            .collect();
+        let norm = d.iter().map(|v| v * v).sum::<f32>().sqrt();
+        d.iter_mut().for_each(|v| *v /= norm);
+        let theta_norm = theta.iter().map(|v| v * v).sum::<f32>().sqrt();
+        let backbone = name.starts_with("backbone.");
+        let (step, floor, tolerance) = if backbone {
+            (1e-3, 1e-4, 0.10)
+        } else {
+            (1e-2, 1e-3, 0.03)
+        };
+        let eps = (step * theta_norm).max(floor);
+        let at = |s: f32| {
+            let moved: Vec<f32> = theta.iter().zip(&d).map(|(t, d)| t + s * d).collect();
+            p.value().write_f32(&moved).unwrap();
+            total_loss(&model, &input, &targets) as f64
+        };
+        let fd = (at(eps) - at(-eps)) / (2.0 * eps as f64);
+        p.value().write_f32(&theta).unwrap();
+        let analytic: f64 = grad
+            .iter()
+            .zip(&d)
+            .map(|(g, d)| (*g as f64) * (*d as f64))
+            .sum();
+        let err = (fd - analytic).abs();
+        if err > tolerance * analytic.abs() + 2e-4 {
+            failures.push(format!(
+                "{name}: finite difference {fd:.6e} vs analytic {analytic:.6e}"
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+#[test]
+fn saved_and_loaded_models_give_identical_outputs() {
+    let gpu = Gpu::shared().unwrap();
+    let model = Rope::new(&gpu, &RopeConfig::tiny(), 9).unwrap();
+    let dir = temp("save");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("w.safetensors");
+    model
+        .save(&path, &BTreeMap::from([("note".into(), "test".into())]))
+        .unwrap();
+    let (loaded, metadata) = Rope::load(&gpu, &path).unwrap();
+    assert_eq!(metadata["note"], "test");
+    assert_eq!(loaded.config, model.config);
+    let (input, targets) = batch(&gpu);
+    assert_eq!(
+        total_loss(&model, &input, &targets).to_bits(),
+        total_loss(&loaded, &input, &targets).to_bits()
+    );
+    let image = RgbImage::from_fn(128, 96, |x, y| {
+        image::Rgb([x as u8, y as u8, (x ^ y) as u8])
+    });
+    assert_eq!(
+        model.detect(&[&image]).unwrap(),
+        loaded.detect(&[&image]).unwrap()
+    );
+    let mut other = RopeConfig::tiny();
+    other.keypoints.width = 6;
+    let wrong = Rope::new(&gpu, &other, 0).unwrap();
+    nn::save(
+        &path,
+        &wrong,
+        &BTreeMap::from([("rope_config".into(), RopeConfig::tiny().to_json())]),
+    )
+    .unwrap();
+    let e = Rope::load(&gpu, &path)
+        .err()
+        .expect("shape mismatch")
+        .to_string();
+    assert!(
+        e.contains("w.safetensors") && e.contains("keypoint_head1"),
+        "{e}"
+    );
+}
+
+fn dataset() -> PathBuf {
+    let gpu = Gpu::shared().unwrap();
+    let object = builtin("elbow").unwrap();
+    let out = temp("data");
+    let cfg = SynthConfig {
+        train: 6,
+        test: 0,
+        background: Background::Procedural,
+        seed: 4,
+        ..SynthConfig::default()
+    };
+    let obj = SynthObject {
+        obj_id: 1,
+        mesh: &object.mesh,
+        info: &object.info,
+    };
+    synthesize(&gpu, &obj, &out, &cfg).unwrap();
+    out
+}
+
+fn tensors(path: &std::path::Path) -> BTreeMap<String, (Vec<usize>, Vec<f32>)> {
+    nn::load(path).unwrap().tensors
+}
+
+#[test]
+fn a_resumed_run_matches_an_uninterrupted_one_bit_for_bit() {
+    let data = dataset();
+    let gpu = Gpu::shared().unwrap();
+    let opts = |out: PathBuf| TrainOptions {
+        data: data.clone(),
+        obj_id: 1,
+        config: RopeConfig::tiny(),
+        steps: 6,
+        out,
+        batch: 2,
+        seed: 3,
+        lr: 1e-3,
+        checkpoint_every: 100,
+        validate_every: 0,
+        validation_images: 0,
+        resume: false,
+        stop_after: None,
+        workers: 2,
+        progress: false,
+    };
+    let whole = temp("whole");
+    let summary = train(&gpu, &opts(whole.clone())).unwrap();
+    assert_eq!(summary.steps, 6);
+
+    let parts = temp("parts");
+    let stopped = train(
+        &gpu,
+        &TrainOptions {
+            stop_after: Some(3),
+            ..opts(parts.clone())
+        },
+    )
+    .unwrap();
+    assert_eq!(stopped.steps, 3);
+    assert!(!parts.join(WEIGHTS_FILE).exists());
+    train(
+        &gpu,
+        &TrainOptions {
+            resume: true,
+            ..opts(parts.clone())
+        },
+    )
+    .unwrap();
+
+    let (a, b) = (
+        tensors(&whole.join(WEIGHTS_FILE)),
+        tensors(&parts.join(WEIGHTS_FILE)),
+    );
+    assert_eq!(a.len(), b.len());
+    for (name, (shape, values)) in &a {
+        let (s2, v2) = &b[name];
+        assert_eq!(shape, s2, "{name}");
+        assert!(
+            values
+                .iter()
+                .zip(v2)
+                .all(|(x, y)| x.to_bits() == y.to_bits()),
+            "{name} differs"
+        );
+    }
+    let initial = Rope::new(&gpu, &RopeConfig::tiny(), 3).unwrap();
+    let moved = initial
+        .parameters()
+        .iter()
+        .any(|(name, p)| p.value().to_vec().unwrap() != a[name].1);
+    assert!(moved, "training changed no parameter");
+    let log = std::fs::read_to_string(parts.join("train_log.jsonl")).unwrap();
+    let steps: Vec<u64> = log
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()?["step"].as_u64())
+        .collect();
+    assert_eq!(steps, (0..6).collect::<Vec<_>>());
+}
