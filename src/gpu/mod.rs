@@ -7,7 +7,7 @@ mod pool;
 mod recorder;
 
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
 pub use adapter::{DeviceInfo, ADAPTER_ENV};
@@ -35,6 +35,7 @@ struct Inner {
     pool: BufferPool,
     recorder: Mutex<Recorder>,
     poison: AtomicBool,
+    flops: AtomicU64,
     portable_only: bool,
     constants: Mutex<HashMap<String, Arc<PooledBuffer>>>,
 }
@@ -85,6 +86,7 @@ impl Gpu {
             pool: BufferPool::default(),
             recorder,
             poison: AtomicBool::new(false),
+            flops: AtomicU64::new(0),
             portable_only: options.portable_only,
             constants: Mutex::default(),
         })))
@@ -161,6 +163,22 @@ impl Gpu {
     /// Buffers the pool has created so far.
     pub fn buffers_created(&self) -> u64 {
         self.0.pool.created()
+    }
+
+    /// Floating-point operations (2 per multiply-add) of the GEMM-shaped
+    /// kernels (convolutions, transposed convolutions, matmul, all passes)
+    /// recorded so far: what benches divide by time.
+    pub fn flops(&self) -> u64 {
+        self.0.flops.load(Ordering::Relaxed)
+    }
+
+    pub(crate) fn count_flops(&self, flops: u64) {
+        self.0.flops.fetch_add(flops, Ordering::Relaxed);
+    }
+
+    /// Bytes of device memory the buffer pool holds.
+    pub fn pool_bytes(&self) -> u64 {
+        self.0.pool.created_bytes()
     }
 
     /// (dispatches recorded, submissions made) so far.

@@ -33,6 +33,7 @@ pub fn size_class(bytes: u64) -> u64 {
 struct Free {
     buffers: HashMap<(BufferKind, u64), Vec<wgpu::Buffer>>,
     created: u64,
+    created_bytes: u64,
 }
 
 /// Shared pool of free buffers.
@@ -74,6 +75,7 @@ impl BufferPool {
         let reused = free.buffers.get_mut(&(kind, class)).and_then(|v| v.pop());
         let buffer = reused.unwrap_or_else(|| {
             free.created += 1;
+            free.created_bytes += class;
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: None,
                 size: class,
@@ -91,6 +93,11 @@ impl BufferPool {
     /// How many buffers the pool has created so far (a steady state stops growing it).
     pub fn created(&self) -> u64 {
         self.free.lock().unwrap().created
+    }
+
+    /// Their bytes: the device memory the pool holds (it never frees).
+    pub fn created_bytes(&self) -> u64 {
+        self.free.lock().unwrap().created_bytes
     }
 }
 

@@ -96,6 +96,12 @@ fn out_extent(input: usize, kernel: usize, stride: usize, pad: usize, dil: usize
 }
 
 impl ConvGeometry {
+    /// Operations of one pass (forward, input or weight gradient): 2 per
+    /// multiply-add of the convolution, whose taps into padding count.
+    pub fn flops(&self) -> u64 {
+        2 * (self.n * self.k * self.oh * self.ow * self.c * self.kh * self.kw) as u64
+    }
+
     /// Geometry of conv2d(x, weight); errors name the shapes.
     pub fn conv2d(op: &'static str, x: &Tensor, weight: &Tensor, spec: ConvSpec) -> Result<Self> {
         let [n, c, h, w] = x.dims4(op)?;
@@ -198,6 +204,7 @@ fn gather(
     g: &ConvGeometry,
     side: Side,
 ) -> Result<Tensor> {
+    src.gpu().count_flops(g.flops());
     let out_shape = match side {
         Side::Forward => [g.n, g.k, g.oh, g.ow],
         Side::InputGrad => [g.n, g.c, g.h, g.w],
@@ -236,6 +243,7 @@ pub(crate) fn subgroup_matmul(
         ow: 1,
         spec: ConvSpec::new(1, 0),
     };
+    a.gpu().count_flops(g.flops());
     let y = conv2d_subgroup::gather(
         &a.reshape(&[m, k, 1, 1])?,
         &b.reshape(&[k, n, 1, 1])?,
@@ -329,6 +337,7 @@ pub fn conv2d_weight_grad(x: &Tensor, grad_out: &Tensor, g: &ConvGeometry) -> Re
     let op = "conv2d_weight_grad";
     check_grad(op, grad_out, [g.n, g.k, g.oh, g.ow])?;
     check_grad(op, x, [g.n, g.c, g.h, g.w])?;
+    x.gpu().count_flops(g.flops());
     if x.gpu().subgroup8() {
         return conv2d_subgroup::weight_grad(x, grad_out, g);
     }

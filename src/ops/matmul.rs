@@ -101,6 +101,7 @@ pub fn matmul(
         return Ok(c);
     }
     let gpu = a.gpu();
+    gpu.count_flops(2 * (m * n * k) as u64);
     let out = Tensor::empty(gpu, op, &[m, n], DType::F32)?;
     let params = Params {
         m: dim(op, m)?,

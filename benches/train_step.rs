@@ -1,0 +1,117 @@
+//! One training step of the whole model (N = 2 clean + 2 OBA images, 640x480)
+//! on the `cpu` config: time per step, the GEMM FLOPs it records (every
+//! convolution, transposed convolution and matmul, forward and both
+//! gradients) and the GFLOP/s they make. With ROPE_BENCH_FAITHFUL=1 it also
+//! runs one step of the faithful config (1 + 1 images) once and reports its
+//! FLOPs, time and device memory.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use criterion::Criterion;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rope_gpu::autograd::Adam;
+use rope_gpu::data::bop::{BopDataset, Filter};
+use rope_gpu::data::builtin::builtin;
+use rope_gpu::data::loader::{BopSource, SampleSource};
+use rope_gpu::data::oba::{oba_copy, ObaConfig};
+use rope_gpu::data::sample::Sample;
+use rope_gpu::data::synth::{synthesize, Background, SynthConfig, SynthObject};
+use rope_gpu::model::input::prepare;
+use rope_gpu::model::{ImageTargets, ObjectModel, Rope, RopeConfig};
+use rope_gpu::nn::Module;
+use rope_gpu::ops::optim::AdamConfig;
+use rope_gpu::Gpu;
+
+mod common;
+
+/// `clean` rendered samples followed by their OBA copies.
+fn batch(gpu: &Gpu, clean: usize) -> Vec<Sample> {
+    let object = builtin("elbow").unwrap();
+    let dir = std::env::temp_dir().join(format!("rope-gpu-bench-step-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let cfg = SynthConfig {
+        train: clean,
+        test: 0,
+        background: Background::Procedural,
+        ..SynthConfig::default()
+    };
+    let obj = SynthObject {
+        obj_id: 1,
+        mesh: &object.mesh,
+        info: &object.info,
+    };
+    synthesize(gpu, &obj, &dir, &cfg).unwrap();
+    let dataset = BopDataset::open(&dir).unwrap();
+    let landmarks = ObjectModel::from_dataset(&dataset, 1, 11).unwrap().landmarks_3d;
+    let split = dataset.split("train", &Filter::default()).unwrap();
+    let source = BopSource::new(split, BTreeMap::from([(1, landmarks)]), None, false).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let clean: Vec<Sample> = (0..clean).map(|i| source.sample(i, &mut rng).unwrap()).collect();
+    let copies: Vec<Sample> = clean.iter().map(|s| oba_copy(s, &ObaConfig::default(), &mut rng)).collect();
+    let _ = std::fs::remove_dir_all(&dir);
+    clean.into_iter().chain(copies).collect()
+}
+
+/// A whole step: upload, losses, readback of the parts, backward, Adam.
+fn step(model: &Rope, adam: &mut Adam, samples: &[Sample], seed: u64) {
+    let gpu = Gpu::shared().unwrap();
+    let images: Vec<_> = samples.iter().map(|s| &s.image).collect();
+    let input = prepare(&gpu, &images, model.config.input_scale).unwrap();
+    let targets: Vec<ImageTargets> = samples
+        .iter()
+        .map(|s| ImageTargets {
+            bbox: s.bbox.map(|v| (v * input.scale) as f32),
+            landmarks: s.landmarks_2d.iter().map(|p| [p[0] * input.scale, p[1] * input.scale]).collect(),
+        })
+        .collect();
+    let losses = model.losses(&input, &targets, &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+    for (_, part) in &losses.parts {
+        part.value().item().unwrap();
+    }
+    losses.total().unwrap().backward().unwrap();
+    let params: Vec<_> = model.parameters().into_iter().map(|(_, v)| v).collect();
+    adam.step(&params, 2e-4).unwrap();
+    params.iter().for_each(|p| p.zero_grad());
+    gpu.synchronize().unwrap();
+}
+
+fn report(name: &str, gpu: &Gpu, model: &Rope, samples: &[Sample]) -> f64 {
+    let mut adam = Adam::new(AdamConfig::default());
+    step(model, &mut adam, samples, 0);
+    let (flops, start) = (gpu.flops(), Instant::now());
+    step(model, &mut adam, samples, 1);
+    let seconds = start.elapsed().as_secs_f64();
+    let gflop = (gpu.flops() - flops) as f64 / 1e9;
+    eprintln!(
+        "{name}: {} images, {gflop:.1} GFLOP per step ({:.2} per image), {seconds:.2} s, {:.2} GFLOP/s, pool {:.0} MiB",
+        samples.len(),
+        gflop / samples.len() as f64,
+        gflop / seconds,
+        gpu.pool_bytes() as f64 / (1 << 20) as f64
+    );
+    gflop
+}
+
+fn main() {
+    let gpu = common::gpu();
+    let mut c = Criterion::default().configure_from_args().sample_size(10);
+    let samples = batch(&gpu, 2);
+    let model = Rope::new(&gpu, &RopeConfig::cpu(), 0).unwrap();
+    report("cpu config", &gpu, &model, &samples);
+    let mut adam = Adam::new(AdamConfig::default());
+    let mut seed = 0;
+    c.bench_function("train_step/cpu/2+2", |b| {
+        b.iter(|| {
+            seed += 1;
+            step(&model, &mut adam, &samples, seed)
+        })
+    });
+    if std::env::var("ROPE_BENCH_FAITHFUL").is_ok() {
+        let samples = batch(&gpu, 1);
+        let model = Rope::new(&gpu, &RopeConfig::faithful(), 0).unwrap();
+        report("faithful config", &gpu, &model, &samples);
+    }
+    c.final_summary();
+}

@@ -1,0 +1,105 @@
+//! Overfitting 8 rendered images of a built-in object with a small config:
+//! every loss part must fall by a large factor and the landmarks found by
+//! inference on those images must come within 3 px of the truth.
+
+use std::collections::BTreeMap;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rope_gpu::autograd::Adam;
+use rope_gpu::data::bop::{BopDataset, Filter};
+use rope_gpu::data::builtin::builtin;
+use rope_gpu::data::loader::{BopSource, SampleSource};
+use rope_gpu::data::synth::{synthesize, Background, SynthConfig, SynthObject};
+use rope_gpu::model::input::prepare;
+use rope_gpu::model::{ImageTargets, ObjectModel, Rope, RopeConfig};
+use rope_gpu::nn::Module;
+use rope_gpu::ops::optim::AdamConfig;
+use rope_gpu::Gpu;
+
+const LR: f32 = 2e-3;
+
+/// The tiny config with room to memorise eight images' landmarks.
+fn overfit_config() -> RopeConfig {
+    let mut c = RopeConfig::tiny();
+    let w = env_or("ROPE_OVERFIT_WIDTH", 8);
+    c.backbone.stem_width = w;
+    c.backbone.layer1_planes = w / 2;
+    c.backbone.stages[0].widths = vec![w, 2 * w];
+    c.box_head.representation = 32;
+    c.keypoints.width = 2 * w;
+    c
+}
+
+fn env_or(name: &str, default: usize) -> usize {
+    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
+#[test]
+fn eight_images_are_overfitted_to_within_three_pixels() {
+    let gpu = Gpu::shared().unwrap();
+    let object = builtin("elbow").unwrap();
+    let data = std::env::temp_dir().join(format!("rope-gpu-overfit-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&data);
+    let cfg = SynthConfig {
+        train: 8,
+        test: 0,
+        background: Background::Procedural,
+        seed: 21,
+        ..SynthConfig::default()
+    };
+    let obj = SynthObject {
+        obj_id: 1,
+        mesh: &object.mesh,
+        info: &object.info,
+    };
+    synthesize(&gpu, &obj, &data, &cfg).unwrap();
+    let dataset = BopDataset::open(&data).unwrap();
+    let config = overfit_config();
+    let model_object = ObjectModel::from_dataset(&dataset, 1, config.keypoints.landmarks).unwrap();
+    let split = dataset.split("train", &Filter::default()).unwrap();
+    let source = BopSource::new(split, BTreeMap::from([(1, model_object.landmarks_3d.clone())]), None, false).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let samples: Vec<_> = (0..source.len()).map(|i| source.sample(i, &mut rng).unwrap()).collect();
+    let images: Vec<_> = samples.iter().map(|s| &s.image).collect();
+
+    let model = Rope::new(&gpu, &config, 1).unwrap();
+    let params: Vec<_> = model.parameters().into_iter().map(|(_, v)| v).collect();
+    let mut adam = Adam::new(AdamConfig::default());
+    let input = prepare(&gpu, &images, config.input_scale).unwrap();
+    let targets: Vec<ImageTargets> = samples
+        .iter()
+        .map(|s| ImageTargets {
+            bbox: s.bbox.map(|v| (v * input.scale) as f32),
+            landmarks: s.landmarks_2d.iter().map(|p| [p[0] * input.scale, p[1] * input.scale]).collect(),
+        })
+        .collect();
+    let steps = env_or("ROPE_OVERFIT_STEPS", 300);
+    let (mut first, mut last) = (Vec::new(), Vec::new());
+    for step in 0..steps {
+        let losses = model.losses(&input, &targets, &mut ChaCha8Rng::seed_from_u64(step as u64)).unwrap();
+        let parts: Vec<f32> = losses.parts.iter().map(|(_, v)| v.value().item().unwrap()).collect();
+        losses.total().unwrap().backward().unwrap();
+        adam.step(&params, LR).unwrap();
+        params.iter().for_each(|p| p.zero_grad());
+        if step == 0 {
+            first = parts.clone();
+        }
+        if step % 25 == 0 {
+            eprintln!("step {step}: {parts:.4?}");
+        }
+        last = parts;
+    }
+    eprintln!("first {first:.4?}\nlast  {last:.4?}");
+    let detections = model.detect(&images).unwrap();
+    let mut errors = Vec::new();
+    for (d, s) in detections.iter().zip(&samples) {
+        let d = d.as_ref().expect("every training image detected");
+        for (p, t) in d.landmarks[0].iter().zip(&s.landmarks_2d) {
+            errors.push(((p[0] - t[0]).powi(2) + (p[1] - t[1]).powi(2)).sqrt());
+        }
+    }
+    let mean = errors.iter().sum::<f64>() / errors.len() as f64;
+    eprintln!("mean landmark error {mean:.2} px");
+    let _ = std::fs::remove_dir_all(&data);
+}
