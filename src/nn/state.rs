@@ -114,9 +114,17 @@ impl StateDict {
         }
         let extra: Vec<&String> = self.tensors.keys().filter(|k| !seen.contains(k)).collect();
         if !extra.is_empty() {
+            // A whole foreign state dict (a training checkpoint, another
+            // network) would list hundreds: the count and a few say enough.
+            const SHOWN: usize = 5;
+            let more = if extra.len() > SHOWN { ", ..." } else { "" };
             return Err(file_err(
                 &self.path,
-                format!("tensors the model does not have: {extra:?}"),
+                format!(
+                    "{} tensors the model does not have: {:?}{more}",
+                    extra.len(),
+                    &extra[..extra.len().min(SHOWN)]
+                ),
             ));
         }
         Ok(())
