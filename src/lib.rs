@@ -6,6 +6,7 @@ pub mod error;
 pub mod eval;
 pub mod geometry;
 pub mod gpu;
+pub mod infer;
 pub mod model;
 pub mod nn;
 pub mod ops;
