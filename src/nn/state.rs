@@ -116,7 +116,7 @@ impl StateDict {
         if !extra.is_empty() {
             // A whole foreign state dict (a training checkpoint, another
             // network) would list hundreds: the count and a few say enough.
-            const SHOWN: usize = 5;
+            const SHOWN: usize = 10;
             let more = if extra.len() > SHOWN { ", ..." } else { "" };
             return Err(file_err(
                 &self.path,
