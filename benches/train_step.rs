@@ -44,12 +44,19 @@ fn batch(gpu: &Gpu, clean: usize) -> Vec<Sample> {
     };
     synthesize(gpu, &obj, &dir, &cfg).unwrap();
     let dataset = BopDataset::open(&dir).unwrap();
-    let landmarks = ObjectModel::from_dataset(&dataset, 1, 11).unwrap().landmarks_3d;
+    let landmarks = ObjectModel::from_dataset(&dataset, 1, 11)
+        .unwrap()
+        .landmarks_3d;
     let split = dataset.split("train", &Filter::default()).unwrap();
     let source = BopSource::new(split, BTreeMap::from([(1, landmarks)]), None, false).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let clean: Vec<Sample> = (0..clean).map(|i| source.sample(i, &mut rng).unwrap()).collect();
-    let copies: Vec<Sample> = clean.iter().map(|s| oba_copy(s, &ObaConfig::default(), &mut rng)).collect();
+    let clean: Vec<Sample> = (0..clean)
+        .map(|i| source.sample(i, &mut rng).unwrap())
+        .collect();
+    let copies: Vec<Sample> = clean
+        .iter()
+        .map(|s| oba_copy(s, &ObaConfig::default(), &mut rng))
+        .collect();
     let _ = std::fs::remove_dir_all(&dir);
     clean.into_iter().chain(copies).collect()
 }
@@ -63,10 +70,16 @@ fn step(model: &Rope, adam: &mut Adam, samples: &[Sample], seed: u64) {
         .iter()
         .map(|s| ImageTargets {
             bbox: s.bbox.map(|v| (v * input.scale) as f32),
-            landmarks: s.landmarks_2d.iter().map(|p| [p[0] * input.scale, p[1] * input.scale]).collect(),
+            landmarks: s
+                .landmarks_2d
+                .iter()
+                .map(|p| [p[0] * input.scale, p[1] * input.scale])
+                .collect(),
         })
         .collect();
-    let losses = model.losses(&input, &targets, &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+    let losses = model
+        .losses(&input, &targets, &mut ChaCha8Rng::seed_from_u64(seed))
+        .unwrap();
     for (_, part) in &losses.parts {
         part.value().item().unwrap();
     }

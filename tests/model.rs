@@ -235,6 +235,7 @@ fn a_resumed_run_matches_an_uninterrupted_one_bit_for_bit() {
     let gpu = Gpu::shared().unwrap();
     let opts = |out: PathBuf| TrainOptions {
         data: data.clone(),
+        split: "train".into(),
         obj_id: 1,
         config: RopeConfig::tiny(),
         steps: 6,

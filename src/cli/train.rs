@@ -10,6 +10,9 @@ pub struct TrainArgs {
     /// BOP dataset root: its `train` split trains, its `test` split (if any) validates.
     #[arg(long)]
     pub data: PathBuf,
+    /// The split that trains (BOP's physically based renders: train_pbr).
+    #[arg(long, default_value = "train")]
+    pub split: String,
     /// Object id to train for (one model per object).
     #[arg(long)]
     pub obj: u32,
@@ -64,6 +67,7 @@ pub fn run(args: TrainArgs) -> Result<(), Box<dyn std::error::Error>> {
     let gpu = rope_gpu::Gpu::shared()?;
     let opts = TrainOptions {
         data: args.data,
+        split: args.split,
         obj_id: args.obj,
         config,
         steps: args.steps,
@@ -101,5 +105,22 @@ pub fn run(args: TrainArgs) -> Result<(), Box<dyn std::error::Error>> {
         summary.seconds,
         summary.weights.display()
     );
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct ExportArgs {
+    /// A training checkpoint (checkpoint.safetensors of a train --out folder).
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// The weights file to write (model only, with its config and object).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+pub fn export(args: ExportArgs) -> Result<(), Box<dyn std::error::Error>> {
+    let gpu = rope_gpu::Gpu::shared()?;
+    let step = rope_gpu::train::export_weights(&gpu, &args.checkpoint, &args.out)?;
+    println!("wrote {} (step {step})", args.out.display());
     Ok(())
 }

@@ -66,8 +66,12 @@ pub fn save_checkpoint(
     nn::save(path, &Checkpoint::new(model, adam), &metadata)
 }
 
-/// The model and Adam state of a checkpoint, and the step it was taken after.
-pub fn load_checkpoint(gpu: &Gpu, path: &Path, adam: &mut Adam) -> Result<(Rope, usize)> {
+/// The model and Adam state of a checkpoint, the step it was taken after, and its metadata.
+pub fn load_checkpoint(
+    gpu: &Gpu,
+    path: &Path,
+    adam: &mut Adam,
+) -> Result<(Rope, usize, BTreeMap<String, String>)> {
     let state = nn::load(path)?;
     let bad = |msg: String| Error::File {
         path: path.into(),
@@ -90,5 +94,16 @@ pub fn load_checkpoint(gpu: &Gpu, path: &Path, adam: &mut Adam) -> Result<(Rope,
     adam.init_state(&params)?;
     state.apply(&Checkpoint::new(&model, adam))?;
     adam.set_steps(&steps)?;
-    Ok((model, step))
+    Ok((model, step, state.metadata))
+}
+
+/// Writes the model of a checkpoint as a weights file (the optimiser state
+/// left out, the metadata kept and the step recorded); returns the step.
+pub fn export_weights(gpu: &Gpu, checkpoint: &Path, out: &Path) -> Result<usize> {
+    let (model, step, mut metadata) =
+        load_checkpoint(gpu, checkpoint, &mut Adam::new(Default::default()))?;
+    metadata.remove(ADAM_STEPS_KEY);
+    metadata.insert("steps".into(), step.to_string());
+    model.save(out, &metadata)?;
+    Ok(step)
 }

@@ -27,14 +27,15 @@ use crate::model::{ImageTargets, ObjectModel, Rope, RopeConfig};
 use crate::nn::Module;
 use crate::ops::optim::{AdamConfig, LrSchedule};
 
-pub use checkpoint::{load_checkpoint, save_checkpoint, CHECKPOINT_FILE};
+pub use checkpoint::{export_weights, load_checkpoint, save_checkpoint, CHECKPOINT_FILE};
 pub use validate::{validate, Validation};
 
 /// Everything a run needs.
 #[derive(Clone, Debug)]
 pub struct TrainOptions {
-    /// BOP dataset root (its `train` split trains, `test` validates).
+    /// BOP dataset root; `split` trains, `test` (if present) validates.
     pub data: PathBuf,
+    pub split: String,
     pub obj_id: u32,
     pub config: RopeConfig,
     pub steps: usize,
@@ -114,11 +115,11 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         obj_id: Some(opts.obj_id),
         ..Filter::default()
     };
-    let split = dataset.split("train", &filter)?;
+    let split = dataset.split(&opts.split, &filter)?;
     if split.instances.is_empty() {
         return Err(Error::Training(format!(
             "{}: no training images of object {}",
-            opts.data.join("train").display(),
+            opts.data.join(&opts.split).display(),
             opts.obj_id
         )));
     }
@@ -157,7 +158,7 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
     let checkpoint_path = opts.out.join(CHECKPOINT_FILE);
     let mut adam = Adam::new(AdamConfig::default());
     let (model, start) = if opts.resume && checkpoint_path.exists() {
-        let (model, step) = load_checkpoint(gpu, &checkpoint_path, &mut adam)?;
+        let (model, step, _) = load_checkpoint(gpu, &checkpoint_path, &mut adam)?;
         if model.config != opts.config {
             return Err(Error::Training(format!(
                 "{}: the checkpoint's config differs from --config",
