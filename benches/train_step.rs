@@ -68,14 +68,7 @@ fn step(model: &Rope, adam: &mut Adam, samples: &[Sample], seed: u64) {
     let input = prepare(&gpu, &images, model.config.input_scale).unwrap();
     let targets: Vec<ImageTargets> = samples
         .iter()
-        .map(|s| ImageTargets {
-            bbox: s.bbox.map(|v| (v * input.scale) as f32),
-            landmarks: s
-                .landmarks_2d
-                .iter()
-                .map(|p| [p[0] * input.scale, p[1] * input.scale])
-                .collect(),
-        })
+        .map(|s| ImageTargets::from_sample(s, input.scale))
         .collect();
     let losses = model
         .losses(&input, &targets, &mut ChaCha8Rng::seed_from_u64(seed))

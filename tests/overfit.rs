@@ -92,14 +92,7 @@ fn eight_images_are_overfitted_every_loss_part_falls() {
     let input = prepare(&gpu, &images, config.input_scale).unwrap();
     let targets: Vec<ImageTargets> = samples
         .iter()
-        .map(|s| ImageTargets {
-            bbox: s.bbox.map(|v| (v * input.scale) as f32),
-            landmarks: s
-                .landmarks_2d
-                .iter()
-                .map(|p| [p[0] * input.scale, p[1] * input.scale])
-                .collect(),
-        })
+        .map(|s| ImageTargets::from_sample(s, input.scale))
         .collect();
     let steps = env_or("ROPE_OVERFIT_STEPS", 300);
     let (mut first, mut last, mut peak) = (Vec::new(), Vec::new(), vec![0.0f32; 7]);

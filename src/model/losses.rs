@@ -6,14 +6,14 @@
 use rand::Rng;
 
 use crate::autograd::Var;
+use crate::data::sample::Sample;
 use crate::data::targets::{roi_targets, GRID};
 use crate::error::Result;
 use crate::geometry::boxes::BoxXyxy;
 use crate::model::input::NetworkInput;
-use crate::model::proposals::{
-    box_head_targets, rpn_head_layout, rpn_proposals, rpn_targets, ProposalConfig,
-};
+use crate::model::proposals::{box_head_targets, rpn_targets};
 use crate::model::rope::{Rope, BOX_POOL, KEYPOINT_POOL};
+use crate::model::rpn::indexed;
 use crate::ops::det_loss::Reduction;
 use crate::ops::roi_align::roi_boxes;
 use crate::tensor::Tensor;
@@ -26,6 +26,20 @@ const BOX_BETA: f32 = 1.0 / 9.0;
 pub struct ImageTargets {
     pub bbox: BoxXyxy,
     pub landmarks: Vec<[f64; 2]>,
+}
+
+impl ImageTargets {
+    /// A sample's box and landmarks at the network's `scale`.
+    pub fn from_sample(sample: &Sample, scale: f64) -> Self {
+        ImageTargets {
+            bbox: sample.bbox.map(|v| (v * scale) as f32),
+            landmarks: sample
+                .landmarks_2d
+                .iter()
+                .map(|p| [p[0] * scale, p[1] * scale])
+                .collect(),
+        }
+    }
 }
 
 /// Named loss parts, each [1]; the total is their sum.
@@ -77,11 +91,9 @@ impl Rope {
         let gpu = input.pixels.gpu();
         let features = self.features(&Var::constant(input.pixels.clone()), true)?;
         let [n, _, h, w] = features.value().dims4("rope_losses")?;
-        let [_, _, ih, iw] = input.pixels.dims4("rope_losses")?;
-        let anchors = self.anchors.grid_anchors(h, w, ih / h, iw / w);
-        let a = self.anchors.anchors_per_location();
-        let (objectness, deltas) = self.rpn.forward(&features)?;
-        let (obj_host, deltas_host) = (objectness.value().to_vec()?, deltas.value().to_vec()?);
+        let rpn = self.rpn_pass(&features, input, true)?;
+        let (a, anchors) = (rpn.anchors_per_location(), &rpn.anchors);
+        let (objectness, deltas) = (&rpn.objectness, &rpn.deltas);
 
         // RPN: targets laid out as the head's [N, A, h, w] and [N, 4A, h, w].
         let plane = a * h * w;
@@ -89,33 +101,19 @@ impl Rope {
         let mut obj_weight = vec![0.0; n * plane];
         let mut box_target = vec![0.0; 4 * n * plane];
         let mut box_weight = vec![0.0; 4 * n * plane];
-        let mut proposals = Vec::with_capacity(n);
-        let mut samples = Vec::with_capacity(n);
-        let cfg = ProposalConfig {
-            pre_nms_top_n: self.config.rpn.pre_nms_train,
-            post_nms_top_n: self.config.rpn.post_nms_train,
-            ..ProposalConfig::train()
-        };
-        for (i, t) in targets.iter().enumerate() {
-            let (scores, image_deltas) = rpn_head_layout(
-                &obj_host[i * plane..(i + 1) * plane],
-                &deltas_host[i * 4 * plane..(i + 1) * 4 * plane],
-                a,
-                h,
-                w,
-            );
-            let size = (input.sizes[i].0 as f32, input.sizes[i].1 as f32);
-            let found = rpn_proposals(&scores, &image_deltas, &anchors, size, &cfg);
-            proposals.push(found.into_iter().map(|(b, _)| b).collect::<Vec<_>>());
-            let rpn = &self.config.rpn;
-            samples.push(rpn_targets(
-                &anchors,
-                &[t.bbox],
-                rpn.batch_per_image,
-                rpn.positive_fraction,
-                rng,
-            ));
-        }
+        let cfg = &self.config.rpn;
+        let mut samples: Vec<_> = targets
+            .iter()
+            .map(|t| {
+                rpn_targets(
+                    anchors,
+                    &[t.bbox],
+                    cfg.batch_per_image,
+                    cfg.positive_fraction,
+                    rng,
+                )
+            })
+            .collect();
         // Both RPN losses are normalised by the anchors sampled in the whole batch.
         let total: usize = samples.iter().map(|s| s.len()).sum();
         for (i, sample) in samples.iter_mut().enumerate() {
@@ -137,25 +135,23 @@ impl Rope {
             (
                 "rpn_objectness".to_string(),
                 objectness.weighted_bce_with_logits(
-                    &upload(&obj_target, &objectness)?,
-                    &upload(&obj_weight, &objectness)?,
+                    &upload(&obj_target, objectness)?,
+                    &upload(&obj_weight, objectness)?,
                     Reduction::Sum,
                 )?,
             ),
             (
                 "rpn_box".to_string(),
                 deltas.weighted_smooth_l1(
-                    &upload(&box_target, &deltas)?,
-                    &upload(&box_weight, &deltas)?,
+                    &upload(&box_target, deltas)?,
+                    &upload(&box_weight, deltas)?,
                     BOX_BETA,
                     Reduction::Sum,
                 )?,
             ),
         ];
 
-        if let Some(fixed) = fixed_proposals {
-            proposals = fixed.to_vec();
-        }
+        let proposals = fixed_proposals.unwrap_or(&rpn.proposals);
 
         // Box head on the sampled proposals (GT boxes appended).
         let mut rois = Vec::new();
@@ -179,7 +175,7 @@ impl Rope {
             sample.normalise_over(total);
             let cap = self.config.keypoints.rois_per_image.unwrap_or(usize::MAX);
             for (k, roi) in sample.rois.iter().enumerate() {
-                let indexed = [i as f32, roi[0], roi[1], roi[2], roi[3]];
+                let indexed = indexed(i, roi);
                 rois.push(indexed);
                 labels.push(sample.labels[k]);
                 regression.push(sample.regression[k]);

@@ -13,6 +13,7 @@ pub mod object;
 mod predict;
 pub mod proposals;
 pub mod rope;
+mod rpn;
 pub mod sampling;
 
 pub use config::{RopeConfig, Variant};

@@ -10,10 +10,9 @@ use crate::autograd::{no_grad, Var};
 use crate::error::Result;
 use crate::geometry::boxes::BoxXyxy;
 use crate::model::input::prepare;
-use crate::model::proposals::{
-    box_detections, rpn_head_layout, rpn_proposals, BoxHeadConfig, ProposalConfig,
-};
+use crate::model::proposals::{box_detections, BoxHeadConfig};
 use crate::model::rope::{Rope, BOX_POOL, KEYPOINT_POOL};
+use crate::model::rpn::indexed;
 use crate::ops::bicubic::bicubic;
 use crate::ops::roi_align::roi_boxes;
 use crate::ops::soft_argmax::soft_argmax;
@@ -44,34 +43,13 @@ impl Rope {
         let gpu = &self.gpu;
         let input = prepare(gpu, images, self.config.input_scale)?;
         let features = self.features(&Var::constant(input.pixels.clone()), false)?;
-        let [n, _, h, w] = features.value().dims4("rope_detect")?;
-        let [_, _, ih, iw] = input.pixels.dims4("rope_detect")?;
-        let anchors = self.anchors.grid_anchors(h, w, ih / h, iw / w);
-        let a = self.anchors.anchors_per_location();
-        let (objectness, deltas) = self.rpn.forward(&features)?;
-        let (obj_host, deltas_host) = (objectness.value().to_vec()?, deltas.value().to_vec()?);
-        let plane = a * h * w;
-        let cfg = ProposalConfig {
-            pre_nms_top_n: self.config.rpn.pre_nms_test,
-            post_nms_top_n: self.config.rpn.post_nms_test,
-            ..ProposalConfig::test()
-        };
-        let mut rois = Vec::new();
-        let mut owner = Vec::new();
-        for i in 0..n {
-            let (scores, image_deltas) = rpn_head_layout(
-                &obj_host[i * plane..(i + 1) * plane],
-                &deltas_host[i * 4 * plane..(i + 1) * 4 * plane],
-                a,
-                h,
-                w,
-            );
-            let size = (input.sizes[i].0 as f32, input.sizes[i].1 as f32);
-            for (b, _) in rpn_proposals(&scores, &image_deltas, &anchors, size, &cfg) {
-                rois.push([i as f32, b[0], b[1], b[2], b[3]]);
-                owner.push(i);
-            }
-        }
+        let n = features.shape()[0];
+        let proposals = self.rpn_pass(&features, &input, false)?.proposals;
+        let rois: Vec<[f32; 5]> = proposals
+            .iter()
+            .enumerate()
+            .flat_map(|(i, boxes)| boxes.iter().map(move |b| indexed(i, b)))
+            .collect();
         let mut detections = vec![None; n];
         if rois.is_empty() {
             return Ok(detections);
@@ -80,22 +58,19 @@ impl Rope {
         let (class_logits, box_deltas) = self.box_head.forward(&pooled)?;
         let (logits_host, deltas_host) =
             (class_logits.value().to_vec()?, box_deltas.value().to_vec()?);
-        for (i, slot) in detections.iter_mut().enumerate() {
-            let mine: Vec<usize> = (0..rois.len()).filter(|&r| owner[r] == i).collect();
+        let mut first = 0;
+        for (i, (slot, boxes)) in detections.iter_mut().zip(&proposals).enumerate() {
+            let mine = first..first + boxes.len();
+            first = mine.end;
             let logits: Vec<[f32; 2]> = mine
-                .iter()
-                .map(|&r| [logits_host[2 * r], logits_host[2 * r + 1]])
+                .clone()
+                .map(|r| [logits_host[2 * r], logits_host[2 * r + 1]])
                 .collect();
             let deltas: Vec<[f32; 8]> = mine
-                .iter()
-                .map(|&r| std::array::from_fn(|c| deltas_host[8 * r + c]))
-                .collect();
-            let proposals: Vec<BoxXyxy> = mine
-                .iter()
-                .map(|&r| [rois[r][1], rois[r][2], rois[r][3], rois[r][4]])
+                .map(|r| std::array::from_fn(|c| deltas_host[8 * r + c]))
                 .collect();
             let size = (input.sizes[i].0 as f32, input.sizes[i].1 as f32);
-            let found = box_detections(&logits, &deltas, &proposals, size, &BoxHeadConfig::rope());
+            let found = box_detections(&logits, &deltas, boxes, size, &BoxHeadConfig::rope());
             if let Some(top) = found.first() {
                 let landmarks = self.landmarks(&features, i, &top.bbox, input.scale)?;
                 *slot = Some(Detection {
@@ -117,9 +92,9 @@ impl Rope {
         scale: f64,
     ) -> Result<Vec<Vec<[f64; 2]>>> {
         let gpu = features.value().gpu();
-        let indexed = [image as f32, bbox[0], bbox[1], bbox[2], bbox[3]];
         let n = features.shape()[0];
-        let pooled = features.roi_align(&roi_boxes(gpu, &[indexed], n)?, KEYPOINT_POOL)?;
+        let pooled =
+            features.roi_align(&roi_boxes(gpu, &[indexed(image, bbox)], n)?, KEYPOINT_POOL)?;
         let [x1, y1, x2, y2] = bbox.map(|v| v as f64 / scale);
         let (cx, cy) = ((x1 + x2) / 2.0, (y1 + y2) / 2.0);
         let (bw, bh) = ((x2 - x1) * BOX_EXPANSION, (y2 - y1) * BOX_EXPANSION);

@@ -19,7 +19,6 @@ use crate::data::augment::AugmentConfig;
 use crate::data::bop::{BopDataset, Filter};
 use crate::data::loader::{BopSource, Loader, LoaderConfig};
 use crate::data::oba::ObaConfig;
-use crate::data::sample::Sample;
 use crate::error::{Error, Result};
 use crate::gpu::Gpu;
 use crate::model::input::prepare;
@@ -79,18 +78,6 @@ pub const LOG_FILE: &str = "train_log.jsonl";
 /// Milestones of the faithful schedule (epochs 60, 120, 170 of 200) as
 /// fractions of the run.
 const MILESTONES: [f64; 3] = [0.3, 0.6, 0.85];
-
-/// The sample's targets in network pixels.
-fn targets(sample: &Sample, scale: f64) -> ImageTargets {
-    ImageTargets {
-        bbox: sample.bbox.map(|v| (v * scale) as f32),
-        landmarks: sample
-            .landmarks_2d
-            .iter()
-            .map(|p| [p[0] * scale, p[1] * scale])
-            .collect(),
-    }
-}
 
 /// The schedule of a run of `steps` steps with `per_epoch` batches per epoch.
 fn schedule(lr: f32, steps: usize, per_epoch: usize) -> LrSchedule {
@@ -196,7 +183,10 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
             .ok_or_else(|| Error::Training(format!("step {step}: the loader ran dry")))??;
         let images: Vec<_> = batch.iter().map(|s| &s.image).collect();
         let input = prepare(gpu, &images, model.config.input_scale)?;
-        let image_targets: Vec<_> = batch.iter().map(|s| targets(s, input.scale)).collect();
+        let image_targets: Vec<_> = batch
+            .iter()
+            .map(|s| ImageTargets::from_sample(s, input.scale))
+            .collect();
         let mut rng = ChaCha8Rng::seed_from_u64(
             opts.seed ^ (step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
         );
