@@ -81,17 +81,22 @@ fn total_loss(model: &Rope, input: &NetworkInput, targets: &[ImageTargets]) -> f
 }
 
 /// Directional derivatives of the total loss along a random unit direction
-/// per parameter tensor, by central differences. Heads: a step of 1% of the
-/// tensor's norm, within 3%. Backbone: the tiny config's 4-channel batch norms
-/// over two images make the loss strongly curved in these weights (at a 1%
-/// step the quotient is off by up to 2x and only converges as the step
-/// shrinks), so the step is 0.1% of the norm (at least 1e-4; heads: 1e-3), where f32 noise
-/// of the loss (~1e-6 over a change of ~1e-4) limits the quotient itself to
-/// about 5-10%: 10% allowed there.
+/// per parameter tensor, by central differences, within 3%. Heads: a step of
+/// 1% of the tensor's norm (at least 1e-3). Backbone: its batch norms over
+/// two small images make the loss strongly curved in these weights (at a 1%
+/// step the quotient is off by up to 2x), so the step is 0.03% of the norm,
+/// where a step sweep shows the quotient converged to within 0.1-1.5% of the
+/// analytic value and still above the f32 noise of the loss; and the
+/// backbone is 16 channels wide (the tiny config's 4 leave too little
+/// averaging for that).
 #[test]
 fn whole_model_gradients_match_finite_differences_in_every_part() {
     let gpu = Gpu::shared().unwrap();
-    let model = Rope::new(&gpu, &RopeConfig::tiny(), 5).unwrap();
+    let mut config = RopeConfig::tiny();
+    config.backbone.stem_width = 16;
+    config.backbone.layer1_planes = 8;
+    config.backbone.stages[0].widths = vec![16, 32];
+    let model = Rope::new(&gpu, &config, 5).unwrap();
     let (input, targets) = batch(&gpu);
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let losses = model
@@ -132,13 +137,11 @@ fn whole_model_gradients_match_finite_differences_in_every_part() {
         let norm = d.iter().map(|v| v * v).sum::<f32>().sqrt();
         d.iter_mut().for_each(|v| *v /= norm);
         let theta_norm = theta.iter().map(|v| v * v).sum::<f32>().sqrt();
-        let backbone = name.starts_with("backbone.");
-        let (step, floor, tolerance) = if backbone {
-            (1e-3, 1e-4, 0.10)
+        let eps = if name.starts_with("backbone.") {
+            3e-4 * theta_norm
         } else {
-            (1e-2, 1e-3, 0.03)
+            (1e-2 * theta_norm).max(1e-3)
         };
-        let eps = (step * theta_norm).max(floor);
         let at = |s: f32| {
             let moved: Vec<f32> = theta.iter().zip(&d).map(|(t, d)| t + s * d).collect();
             p.value().write_f32(&moved).unwrap();
@@ -152,7 +155,7 @@ fn whole_model_gradients_match_finite_differences_in_every_part() {
             .map(|(g, d)| (*g as f64) * (*d as f64))
             .sum();
         let err = (fd - analytic).abs();
-        if err > tolerance * analytic.abs() + 2e-4 {
+        if err > 0.03 * analytic.abs() + 2e-4 {
             failures.push(format!(
                 "{name}: finite difference {fd:.6e} vs analytic {analytic:.6e}"
             ));
