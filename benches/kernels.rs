@@ -12,9 +12,11 @@ use criterion::{
     criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode, Throughput,
 };
 use rope_gpu::autograd::Var;
+use rope_gpu::ops::batch_norm::{batch_stats, normalize, normalize_backward};
 use rope_gpu::ops::conv2d::{
     conv2d, conv2d_input_grad, conv2d_weight_grad, ConvGeometry, ConvSpec, ConvTransposeSpec,
 };
+use rope_gpu::ops::reduce::{channel_sum, Term};
 use rope_gpu::ops::{elementwise, matmul::matmul};
 
 fn conv_benches(c: &mut Criterion) {
@@ -121,6 +123,34 @@ fn memory_benches(c: &mut Criterion) {
     g.bench_function("copy (scale_shift, read + write)", |bch| {
         bch.iter_custom(timed(&gpu, &mut || {
             drop(elementwise::scale_shift(&x, 1.0, 0.0).unwrap())
+        }))
+    });
+    // the cpu config's stem output (4 images at 240x320 in, 16 x 120x160 out)
+    let shape = [4, 16, 120, 160];
+    let bytes = (shape.iter().product::<usize>() * 4) as u64;
+    let (x, gy) = (random(&gpu, &shape, 10), random(&gpu, &shape, 11));
+    let gamma = random(&gpu, &[16], 12);
+    let beta = random(&gpu, &[16], 13);
+    g.throughput(Throughput::Bytes(bytes));
+    g.bench_function("channel_sum 4x16x120x160 (read)", |bch| {
+        bch.iter_custom(timed(&gpu, &mut || {
+            drop(channel_sum(&x, Term::Value, 1.0).unwrap())
+        }))
+    });
+    // statistics (2 reads) + normalise (read + write)
+    g.throughput(Throughput::Bytes(4 * bytes));
+    g.bench_function("batch_norm train forward 4x16x120x160", |bch| {
+        bch.iter_custom(timed(&gpu, &mut || {
+            let stats = batch_stats(&x, 1e-5).unwrap();
+            drop(normalize(&x, &gamma, &beta, &stats).unwrap())
+        }))
+    });
+    let stats = batch_stats(&x, 1e-5).unwrap();
+    // two reductions over (g, x) + the gradient pass (2 reads + write)
+    g.throughput(Throughput::Bytes(7 * bytes));
+    g.bench_function("batch_norm train backward 4x16x120x160", |bch| {
+        bch.iter_custom(timed(&gpu, &mut || {
+            drop(normalize_backward(&gy, &x, &gamma, &stats).unwrap())
         }))
     });
     g.finish();

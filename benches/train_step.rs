@@ -3,7 +3,8 @@
 //! convolution, transposed convolution and matmul, forward and both
 //! gradients) and the GFLOP/s they make. With ROPE_BENCH_FAITHFUL=1 it also
 //! runs one step of the faithful config (1 + 1 images) once and reports its
-//! FLOPs, time and device memory.
+//! FLOPs, time and device memory. With ROPE_PROFILE=1 it prints the time per
+//! kernel of one step instead of timing steps (profiling serialises the device).
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -18,6 +19,7 @@ use rope_gpu::data::loader::{BopSource, SampleSource};
 use rope_gpu::data::oba::{oba_copy, ObaConfig};
 use rope_gpu::data::sample::Sample;
 use rope_gpu::data::synth::{synthesize, Background, SynthConfig, SynthObject};
+use rope_gpu::gpu::{format_profile, PROFILE_ENV};
 use rope_gpu::model::input::prepare;
 use rope_gpu::model::{ImageTargets, ObjectModel, Rope, RopeConfig};
 use rope_gpu::nn::Module;
@@ -106,6 +108,12 @@ fn main() {
     let samples = batch(&gpu, 2);
     let model = Rope::new(&gpu, &RopeConfig::cpu(), 0).unwrap();
     report("cpu config", &gpu, &model, &samples);
+    if std::env::var_os(PROFILE_ENV).is_some() {
+        gpu.take_profile();
+        step(&model, &mut Adam::new(AdamConfig::default()), &samples, 2);
+        eprintln!("{}", format_profile(&gpu.take_profile()));
+        return;
+    }
     let mut adam = Adam::new(AdamConfig::default());
     let mut seed = 0;
     c.bench_function("train_step/cpu/2+2", |b| {

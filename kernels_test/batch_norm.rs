@@ -45,7 +45,14 @@ fn train_ref(x: &[f64], s: [usize; 4], gamma: &[f64], beta: &[f64]) -> Vec<f64> 
 fn batch_norm_training_matches_reference_and_updates_running_stats() {
     let gpu = gpu();
     let mut r = rng(40);
-    for s in [[2, 3, 5, 7], [1, 4, 3, 3], [4, 1, 1, 9], [3, 5, 2, 1]] {
+    for s in [
+        [2, 3, 5, 7],
+        [1, 4, 3, 3],
+        [4, 1, 1, 9],
+        [3, 5, 2, 1],
+        [3, 2, 4, 6],
+        [2, 3, 1, 8],
+    ] {
         let n: usize = s.iter().product();
         let x: Vec<f64> = random(&mut r, n).iter().map(|v| 3.0 * v + 0.5).collect();
         let (gamma, beta, rm, rv, g) = (

@@ -6,7 +6,13 @@ use crate::common::*;
 use rope_gpu::autograd::Var;
 use rope_gpu::ops::{elementwise as ew, reduce};
 
-const SHAPES: [[usize; 4]; 4] = [[1, 1, 1, 1], [2, 3, 5, 7], [3, 8, 1, 13], [1, 17, 9, 4]];
+const SHAPES: [[usize; 4]; 5] = [
+    [1, 1, 1, 1],
+    [2, 3, 5, 7],
+    [3, 8, 1, 13],
+    [1, 17, 9, 4],
+    [3, 2, 4, 6],
+];
 
 fn channel_of(s: [usize; 4], i: usize) -> usize {
     (i / (s[2] * s[3])) % s[1]
@@ -154,7 +160,7 @@ fn elementwise_gradients_match_reference_and_finite_differences() {
 fn reductions_match_reference() {
     let gpu = gpu();
     let mut r = rng(12);
-    for &n in &[1usize, 7, 4096, 4097, 100_003] {
+    for &n in &[1usize, 7, 4096, 4097, 100_000, 100_003] {
         let a = random(&mut r, n);
         let t = upload(&gpu, &a, &[n]);
         let s: f64 = a.iter().sum();

@@ -15,6 +15,12 @@ struct Params {
 @group(0) @binding(1) var<storage, read> a: array<f32>;
 @group(0) @binding(2) var<storage, read> b: array<f32>;
 @group(0) @binding(3) var<storage, read_write> out: array<f32>;
+// The same buffers four elements at a time, for the `4` entry points: same
+// shapes only, count a multiple of 4 and p.count counting vec4s (lavapipe's
+// cost is per load and per invocation, not per byte).
+@group(0) @binding(1) var<storage, read> a4: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> b4: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> out4: array<vec4<f32>>;
 
 fn index(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
     return gid.x + gid.y * groups.x * 256u;
@@ -84,5 +90,45 @@ fn spread(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     let i = index(gid, groups);
     if i < p.count {
         out[i] = p.alpha * b[0];
+    }
+}
+
+@compute @workgroup_size(256)
+fn add4(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = index(gid, groups);
+    if i < p.count {
+        out4[i] = a4[i] + b4[i];
+    }
+}
+
+@compute @workgroup_size(256)
+fn mul4(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = index(gid, groups);
+    if i < p.count {
+        out4[i] = a4[i] * b4[i];
+    }
+}
+
+@compute @workgroup_size(256)
+fn scale_shift4(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = index(gid, groups);
+    if i < p.count {
+        out4[i] = fma(vec4(p.alpha), a4[i], vec4(p.beta));
+    }
+}
+
+@compute @workgroup_size(256)
+fn relu4(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = index(gid, groups);
+    if i < p.count {
+        out4[i] = max(a4[i], vec4(0.0));
+    }
+}
+
+@compute @workgroup_size(256)
+fn relu_backward4(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = index(gid, groups);
+    if i < p.count {
+        out4[i] = select(vec4(0.0), b4[i], a4[i] > vec4(0.0));
     }
 }

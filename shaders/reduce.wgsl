@@ -1,12 +1,15 @@
 // Per-channel reductions over an [outer, channels, inner] view (NCHW: outer = N,
 // inner = H*W), one workgroup per channel with a fixed-order tree, so results are
 // deterministic. They serve bias gradients, batch-norm statistics and sum / mean.
+// `channel_reduce4` reads four elements per load where inner and count are
+// multiples of 4: lavapipe's cost is per load, not per byte.
 
 struct Params {
     outer: u32,
     channels: u32,
     inner: u32,
-    // 0: sum x; 1: sum (x - m[c])^2; 2: sum x * y; 3: sum x * (y - m[c])
+    // 0: sum x; 1: sum (x - m[c])^2; 2: sum x * y; 3: sum x * (y - m[c]);
+    // 4: both sum x and sum x * (y - m[c]), the second written after all channels
     mode: u32,
     scale: f32,
     // elements at flat index >= count are skipped (a ragged last chunk of a flat sum)
@@ -18,40 +21,49 @@ struct Params {
 @group(0) @binding(2) var<storage, read> y: array<f32>;
 @group(0) @binding(3) var<storage, read> m: array<f32>;
 @group(0) @binding(4) var<storage, read_write> out: array<f32>;
+// the same buffers seen four elements at a time
+@group(0) @binding(1) var<storage, read> x4: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> y4: array<vec4<f32>>;
 
-var<workgroup> partial: array<f32, 256>;
+var<workgroup> partial: array<vec2<f32>, 256>;
 
-fn term(i: u32, c: u32) -> f32 {
+// (term, second term of mode 4) summed over the elements of xv that `w` marks
+// with 1 (one element or four; unmarked elements of xv and yv are 0)
+fn term(xv: vec4<f32>, yv: vec4<f32>, mc: f32, w: vec4<f32>) -> vec2<f32> {
     switch p.mode {
         case 1u: {
-            let d = x[i] - m[c];
-            return d * d;
+            let d = (xv - mc) * w;
+            return vec2(dot(d, d), 0.0);
         }
         case 2u: {
-            return x[i] * y[i];
+            return vec2(dot(xv, yv), 0.0);
         }
         case 3u: {
-            return x[i] * (y[i] - m[c]);
+            return vec2(dot(xv, yv - mc), 0.0);
+        }
+        case 4u: {
+            return vec2(dot(xv, w), dot(xv, yv - mc));
         }
         default: {
-            return x[i];
+            return vec2(dot(xv, w), 0.0);
         }
     }
 }
 
-@compute @workgroup_size(256)
-fn channel_reduce(@builtin(local_invocation_index) lane: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let c = wg.x + wg.y * groups.x;
-    var acc = 0.0;
-    if c < p.channels {
-        for (var o = 0u; o < p.outer; o++) {
-            let base = (o * p.channels + c) * p.inner;
-            let end = min(base + p.inner, p.count);
-            for (var i = base + lane; i < end; i += 256u) {
-                acc += term(i, c);
-            }
-        }
+fn channel_of(wg: vec3<u32>, groups: vec3<u32>) -> u32 {
+    return wg.x + wg.y * groups.x;
+}
+
+// m[c] where the mode reads it (m may be a one-element dummy otherwise)
+fn mean_of(c: u32) -> f32 {
+    if p.mode == 1u || p.mode >= 3u {
+        return m[c];
     }
+    return 0.0;
+}
+
+// Adds the lanes' partial sums in a fixed tree and writes channel c's result(s).
+fn finish(lane: u32, c: u32, acc: vec2<f32>) {
     partial[lane] = acc;
     workgroupBarrier();
     for (var stride = 128u; stride > 0u; stride >>= 1u) {
@@ -61,6 +73,52 @@ fn channel_reduce(@builtin(local_invocation_index) lane: u32, @builtin(workgroup
         workgroupBarrier();
     }
     if lane == 0u && c < p.channels {
-        out[c] = partial[0] * p.scale;
+        out[c] = partial[0].x * p.scale;
+        if p.mode == 4u {
+            out[p.channels + c] = partial[0].y * p.scale;
+        }
     }
+}
+
+@compute @workgroup_size(256)
+fn channel_reduce(@builtin(local_invocation_index) lane: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let c = channel_of(wg, groups);
+    var acc = vec2(0.0);
+    if c < p.channels {
+        let mc = mean_of(c);
+        for (var o = 0u; o < p.outer; o++) {
+            let base = (o * p.channels + c) * p.inner;
+            let end = min(base + p.inner, p.count);
+            for (var i = base + lane; i < end; i += 256u) {
+                var yv = 0.0;
+                if p.mode >= 2u {
+                    yv = y[i];
+                }
+                acc += term(vec4(x[i], 0.0, 0.0, 0.0), vec4(yv, 0.0, 0.0, 0.0), mc, vec4(1.0, 0.0, 0.0, 0.0));
+            }
+        }
+    }
+    finish(lane, c, acc);
+}
+
+@compute @workgroup_size(256)
+fn channel_reduce4(@builtin(local_invocation_index) lane: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let c = channel_of(wg, groups);
+    var acc = vec2(0.0);
+    if c < p.channels {
+        let mc = mean_of(c);
+        let inner = p.inner / 4u;
+        for (var o = 0u; o < p.outer; o++) {
+            let base = (o * p.channels + c) * inner;
+            let end = min(base + inner, p.count / 4u);
+            for (var i = base + lane; i < end; i += 256u) {
+                var yv = vec4(0.0);
+                if p.mode >= 2u {
+                    yv = y4[i];
+                }
+                acc += term(x4[i], yv, mc, vec4(1.0));
+            }
+        }
+    }
+    finish(lane, c, acc);
 }

@@ -4,6 +4,7 @@
 mod adapter;
 mod pipelines;
 mod pool;
+mod profile;
 mod recorder;
 
 use std::collections::HashMap;
@@ -13,11 +14,13 @@ use std::sync::{Arc, Mutex, OnceLock};
 pub use adapter::{DeviceInfo, ADAPTER_ENV};
 pub use pipelines::{reflect, Constants};
 pub use pool::{size_class, BufferKind, PooledBuffer};
+pub use profile::{format_profile, ProfileRow, PROFILE_ENV};
 
 use crate::error::{Error, Result};
 use crate::shaders::{self, Shader};
 use pipelines::PipelineCache;
 use pool::BufferPool;
+use profile::Profile;
 use recorder::Recorder;
 
 /// Workgroup size of the element-wise kernels (a multiple of lavapipe's 8 SIMD lanes).
@@ -38,6 +41,8 @@ struct Inner {
     flops: AtomicU64,
     portable_only: bool,
     constants: Mutex<HashMap<String, Arc<PooledBuffer>>>,
+    /// Per-kernel times when `ROPE_PROFILE` is set.
+    profile: Option<Mutex<Profile>>,
 }
 
 /// How to open a device.
@@ -89,6 +94,7 @@ impl Gpu {
             flops: AtomicU64::new(0),
             portable_only: options.portable_only,
             constants: Mutex::default(),
+            profile: std::env::var_os(PROFILE_ENV).map(|_| Mutex::default()),
         })))
     }
 
@@ -220,8 +226,35 @@ impl Gpu {
         Ok([linear.div_ceil(y) as u32, y as u32, z.max(1)])
     }
 
-    /// Records one dispatch into the open pass.
+    /// Records one dispatch into the open pass (and, when profiling, runs it
+    /// alone and times it).
     pub fn dispatch(&self, d: &Dispatch) -> Result<()> {
+        let Some(profile) = &self.0.profile else {
+            return self.record(d);
+        };
+        self.synchronize()?;
+        let start = std::time::Instant::now();
+        self.record(d)?;
+        self.synchronize()?;
+        profile
+            .lock()
+            .unwrap()
+            .record(d.shader.name, d.entry, start.elapsed());
+        Ok(())
+    }
+
+    /// Per-kernel times since the last call, by descending time; empty unless
+    /// `ROPE_PROFILE` was set when the device was opened.
+    pub fn take_profile(&self) -> Vec<ProfileRow> {
+        self.0.profile.as_ref().map_or_else(Vec::new, |p| {
+            let mut p = p.lock().unwrap();
+            let rows = p.rows();
+            p.clear();
+            rows
+        })
+    }
+
+    fn record(&self, d: &Dispatch) -> Result<()> {
         let inner = &*self.0;
         let pipeline =
             inner

@@ -2,7 +2,8 @@
 //! unbiased variance into the running statistic, momentum 0.1 by default).
 
 use crate::error::{shape_err, Result};
-use crate::ops::channels::concat;
+use crate::gpu::WORKGROUP;
+use crate::ops::channels::slice;
 use crate::ops::elementwise::{inv_sqrt, mul};
 use crate::ops::reduce::{channel_sum, Term};
 use crate::ops::{dim, launch, per_element};
@@ -58,6 +59,21 @@ fn params(op: &'static str, x: &Tensor, gamma: &Tensor, stats: &Stats) -> Result
     })
 }
 
+/// The four-at-a-time entry point over one grid z per (n, c) plane where the
+/// planes hold a multiple of 4 elements, else the flat one.
+fn entry_and_grid(
+    x: &Tensor,
+    flat: &'static str,
+    vec4: &'static str,
+) -> Result<(&'static str, [u32; 3])> {
+    let [n, c, h, w] = x.dims4(flat)?;
+    if (h * w).is_multiple_of(4) {
+        let per_plane = (h * w / 4).div_ceil(WORKGROUP as usize) as u64;
+        return Ok((vec4, x.gpu().grid(per_plane, dim(flat, n * c)?)?));
+    }
+    Ok((flat, per_element(x.gpu(), x.numel())?))
+}
+
 /// Batch statistics of x: mean and biased variance per channel.
 pub fn batch_stats(x: &Tensor, eps: f32) -> Result<Stats> {
     let [n, _, h, w] = x.dims4("batch_norm")?;
@@ -84,14 +100,8 @@ pub fn normalize(x: &Tensor, gamma: &Tensor, beta: &Tensor, stats: &Stats) -> Re
     }
     let out = Tensor::empty(x.gpu(), op, x.shape(), DType::F32)?;
     let t = [x, &stats.mean, &stats.variance, gamma, beta, &out];
-    launch(
-        x.gpu(),
-        &shaders::BATCH_NORM,
-        "normalize",
-        &p,
-        &t,
-        per_element(x.gpu(), x.numel())?,
-    )?;
+    let (entry, grid) = entry_and_grid(x, "normalize", "normalize4")?;
+    launch(x.gpu(), &shaders::BATCH_NORM, entry, &p, &t, grid)?;
     Ok(out)
 }
 
@@ -150,10 +160,11 @@ pub fn normalize_backward(
             format!("gradient {:?} for input {:?}", grad.shape(), x.shape()),
         );
     }
-    let grad_beta = channel_sum(grad, Term::Value, 1.0)?;
-    let centered = channel_sum(grad, Term::CenteredProduct(x, &stats.mean), 1.0)?;
+    let sums = channel_sum(grad, Term::ValueAndCenteredProduct(x, &stats.mean), 1.0)?;
     let c = gamma.numel();
-    let sums = concat(&[&grad_beta.reshape(&[1, c])?, &centered.reshape(&[1, c])?])?;
+    let halves = sums.reshape(&[1, 2 * c])?;
+    let grad_beta = slice(&halves, 0, c)?.reshape(&[c])?;
+    let centered = slice(&halves, c, c)?.reshape(&[c])?;
     let grad_x = Tensor::empty(x.gpu(), op, x.shape(), DType::F32)?;
     let t = [
         x,
@@ -165,14 +176,8 @@ pub fn normalize_backward(
         grad,
         &sums,
     ];
-    launch(
-        x.gpu(),
-        &shaders::BATCH_NORM,
-        "normalize_backward",
-        &p,
-        &t,
-        per_element(x.gpu(), x.numel())?,
-    )?;
+    let (entry, grid) = entry_and_grid(x, "normalize_backward", "normalize_backward4")?;
+    launch(x.gpu(), &shaders::BATCH_NORM, entry, &p, &t, grid)?;
     // d gamma = sum g * xhat = inv_std * sum g * (x - mean)
     let grad_gamma = mul(&centered, &inv_sqrt(&stats.variance, stats.eps)?)?;
     Ok((grad_x, grad_gamma, grad_beta))

@@ -47,7 +47,20 @@ fn broadcast_params(op: &'static str, a: &Tensor, b: &Tensor) -> Result<Params> 
     }
 }
 
-/// Runs `entry` over a new tensor of `shape`, one invocation per element.
+/// The entry point that takes four elements per invocation, where there is one.
+fn four_at_a_time(entry: &str) -> Option<&'static str> {
+    Some(match entry {
+        "add" => "add4",
+        "mul" => "mul4",
+        "scale_shift" => "scale_shift4",
+        "relu" => "relu4",
+        "relu_backward" => "relu_backward4",
+        _ => return None,
+    })
+}
+
+/// Runs `entry` over a new tensor of `shape`, one invocation per element (or
+/// per four, where the shapes allow).
 fn run(
     entry: &'static str,
     params: &Params,
@@ -56,12 +69,18 @@ fn run(
     shape: &[usize],
 ) -> Result<Tensor> {
     let out = Tensor::empty(a.gpu(), entry, shape, DType::F32)?;
-    let groups = per_element(a.gpu(), out.numel())?;
+    let (mut entry, mut params, mut invocations) = (entry, *params, out.numel());
+    if let Some(entry4) = four_at_a_time(entry) {
+        if params.broadcast == 0 && invocations.is_multiple_of(4) {
+            (entry, params.count, invocations) = (entry4, params.count / 4, invocations / 4);
+        }
+    }
+    let groups = per_element(a.gpu(), invocations)?;
     launch(
         a.gpu(),
         &shaders::ELEMENTWISE,
         entry,
-        params,
+        &params,
         &[a, b, &out],
         groups,
     )?;

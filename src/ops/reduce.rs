@@ -26,6 +26,9 @@ pub enum Term<'a> {
     Product(&'a Tensor),
     /// x * (y - mean[c])
     CenteredProduct(&'a Tensor, &'a Tensor),
+    /// Both x and x * (y - mean[c]) in one pass: the result is [2 * C], the
+    /// sums of x first (batch norm's backward needs the pair).
+    ValueAndCenteredProduct(&'a Tensor, &'a Tensor),
 }
 
 /// [outer, channels, inner] view of an [N, C, ...] tensor (a 2-D [M, C] has inner 1).
@@ -62,11 +65,16 @@ fn reduce(
             (1, x, mean)
         }
         Term::Product(y) => (2, same_shape(op, x, y)?, x),
-        Term::CenteredProduct(y, mean) => {
+        Term::CenteredProduct(y, mean) | Term::ValueAndCenteredProduct(y, mean) => {
             if mean.shape() != [view[1]] {
                 return shape_err(op, format!("mean {:?} for {view:?}", mean.shape()));
             }
-            (3, same_shape(op, x, y)?, mean)
+            let mode = if matches!(term, Term::CenteredProduct(..)) {
+                3
+            } else {
+                4
+            };
+            (mode, same_shape(op, x, y)?, mean)
         }
     };
     let params = Params {
@@ -77,11 +85,17 @@ fn reduce(
         scale,
         count: dim(op, count)?,
     };
-    let out = Tensor::empty(gpu, op, &[view[1]], DType::F32)?;
+    let outputs = if mode == 4 { 2 } else { 1 };
+    let out = Tensor::empty(gpu, op, &[outputs * view[1]], DType::F32)?;
+    let entry = if view[2].is_multiple_of(4) && count.is_multiple_of(4) {
+        "channel_reduce4"
+    } else {
+        "channel_reduce"
+    };
     launch(
         gpu,
         &shaders::REDUCE,
-        "channel_reduce",
+        entry,
         &params,
         &[x, y, m, &out],
         gpu.grid(view[1] as u64, 1)?,
