@@ -2,11 +2,13 @@
 // [R, 5] boxes (batch_index, x1, y1, x2, y2) to [R, C, ph, pw].
 //
 // The backward pass is a deterministic gather, not a scatter with float
-// atomics: a first pass bounds each RoI's footprint on the map; then one
+// atomics. RoIAlign is separable: a bin's value is sum_y sum_x wy(bin_y, y)
+// wx(bin_x, x) f(y, x) / count, where wy sums the bilinear weights that the
+// bin's samples along y give row y (likewise wx). A first pass bounds each
+// RoI's footprint on the map and a second tabulates wy and wx per RoI; then one
 // invocation per feature pixel (and 4 channels) walks the RoIs whose footprint
-// holds it, bounds the sample indices whose bilinear taps can reach it, and
-// re-evaluates exactly the forward's taps for them. The sum order is fixed, so
-// gradients are bit-for-bit reproducible.
+// holds it and the bins that reach it, multiplying table entries. The sum
+// order is fixed, so gradients are bit-for-bit reproducible.
 //
 // Garbage boxes never read out of bounds: a non-finite box or a batch index
 // outside [0, N) gives a RoI with no samples (zeros), adaptive grids are capped
@@ -34,6 +36,9 @@ struct Params {
 // backward: per RoI, the feature pixels its samples can reach (y0, y1, x0, x1),
 // inclusive; y0 > y1 for none
 @group(0) @binding(4) var<storage, read_write> footprints: array<vec4<u32>>;
+// backward: per RoI, wy as [pooled_h, height] and then, after all RoIs' wy
+// (rois * pooled_h * height entries), wx as [pooled_w, width]
+@group(0) @binding(5) var<storage, read_write> weights: array<f32>;
 
 const MAX_GRID: u32 = 256u;
 
@@ -226,9 +231,55 @@ fn footprint(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     footprints[r] = vec4<u32>(y, x);
 }
 
-// Pass 2 of the backward, the gather. One invocation per feature pixel and 4
-// channels: the RoI geometry and the bilinear weights, which all channels
-// share, cost more than the loads.
+// Pass 2 of the backward: one invocation per table entry (RoI, bin, cell) of
+// wy, then of wx, summing what the bin's samples give the cell, in the
+// forward's order of operations.
+@compute @workgroup_size(256)
+fn axis_weights(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = linear_id(gid, groups);
+    let rows = p.rois * p.pooled_h * p.height;
+    if i >= rows + p.rois * p.pooled_w * p.width {
+        return;
+    }
+    var j = i;
+    var pooled = p.pooled_h;
+    var extent = p.height;
+    if i >= rows {
+        j = i - rows;
+        pooled = p.pooled_w;
+        extent = p.width;
+    }
+    let cell = j % extent;
+    let bin = (j / extent) % pooled;
+    let q = roi(j / (extent * pooled));
+    var start = q.start_y;
+    var bin_size = q.bin_h;
+    var grid = q.grid_h;
+    if i >= rows {
+        start = q.start_x;
+        bin_size = q.bin_w;
+        grid = q.grid_w;
+    }
+    var w = 0.0;
+    if q.valid {
+        for (var k = 0u; k < grid; k++) {
+            w += weight_at(taps(sample_at(start, bin_size, grid, bin, k), extent), cell);
+        }
+    }
+    weights[i] = w;
+}
+
+// The bins of one axis whose samples can reach `cell`.
+fn bins_reaching(cell: u32, start: f32, bin_size: f32, grid: u32, pooled: u32) -> vec2<u32> {
+    let samples = reach(cell, start, bin_size, grid, pooled);
+    if samples.x >= samples.y {
+        return vec2<u32>(0u, 0u);
+    }
+    return vec2<u32>(samples.x / grid, (samples.y - 1u) / grid + 1u);
+}
+
+// Pass 3 of the backward, the gather. One invocation per feature pixel and 4
+// channels, which share the RoI geometry and the table entries.
 @compute @workgroup_size(256)
 fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = linear_id(gid, groups);
@@ -240,6 +291,7 @@ fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     let cy = (i / p.width) % p.height;
     let c = ((i / (p.width * p.height)) % quads) * 4u;
     let image = i / (p.width * p.height * quads);
+    let wx_base = p.rois * p.pooled_h * p.height;
     var acc = vec4<f32>(0.0);
     for (var r = 0u; r < p.rois; r++) {
         let f = footprints[r];
@@ -250,23 +302,18 @@ fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
         if q.image != image {
             continue;
         }
-        let ry = reach(cy, q.start_y, q.bin_h, q.grid_h, p.pooled_h);
-        let rx = reach(cx, q.start_x, q.bin_w, q.grid_w, p.pooled_w);
+        let by_range = bins_reaching(cy, q.start_y, q.bin_h, q.grid_h, p.pooled_h);
+        let bx_range = bins_reaching(cx, q.start_x, q.bin_w, q.grid_w, p.pooled_w);
         let plane = (r * p.channels + quad(c)) * p.pooled_h;
         var sum = vec4<f32>(0.0);
-        for (var ky = ry.x; ky < ry.y; ky++) {
-            let by = ky / q.grid_h;
-            let wy = weight_at(taps(sample_at(q.start_y, q.bin_h, q.grid_h, by, ky % q.grid_h), p.height), cy);
+        for (var by = by_range.x; by < by_range.y; by++) {
+            let wy = weights[(r * p.pooled_h + by) * p.height + cy];
             if wy == 0.0 {
                 continue;
             }
             let rows = (plane + by) * p.pooled_w;
-            for (var kx = rx.x; kx < rx.y; kx++) {
-                let bx = kx / q.grid_w;
-                let wx = weight_at(taps(sample_at(q.start_x, q.bin_w, q.grid_w, bx, kx % q.grid_w), p.width), cx);
-                if wx == 0.0 {
-                    continue;
-                }
+            for (var bx = bx_range.x; bx < bx_range.y; bx++) {
+                let wx = weights[wx_base + (r * p.pooled_w + bx) * p.width + cx];
                 let o = rows + bx;
                 sum += wy * wx * vec4<f32>(src[o.x], src[o.y], src[o.z], src[o.w]);
             }

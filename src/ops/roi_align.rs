@@ -142,10 +142,14 @@ pub fn roi_align_backward(
     let gpu = grad.gpu();
     let out = Tensor::empty(gpu, op, &features, DType::F32)?;
     let footprints = Tensor::empty(gpu, op, &[rois, 4], DType::U32)?;
-    let tensors = [grad, boxes, &out, &footprints];
-    dispatch("footprint", &p, &tensors, rois)?;
-    // one invocation per feature pixel and 4 channels
     let [n, c, h, w] = features;
+    let [ph, pw] = spec.output;
+    let table = rois * (ph * h + pw * w);
+    let weights = Tensor::empty(gpu, op, &[table], DType::F32)?;
+    let tensors = [grad, boxes, &out, &footprints, &weights];
+    dispatch("footprint", &p, &tensors, rois)?;
+    dispatch("axis_weights", &p, &tensors, table)?;
+    // one invocation per feature pixel and 4 channels
     dispatch("backward", &p, &tensors, n * c.div_ceil(4) * h * w)?;
     Ok(out)
 }
