@@ -197,6 +197,24 @@ fn cases() -> Vec<Case> {
             k: 20,
             ..base
         },
+        // 3x3 stride 1 padding 1 (the row-segment kernel): whole 4-pixel
+        // blocks, three 16-channel blocks, and a row narrower than a block
+        Case {
+            n: 3,
+            c: 17,
+            h: 5,
+            w: 12,
+            k: 33,
+            ..base
+        },
+        Case {
+            n: 2,
+            c: 2,
+            h: 1,
+            w: 3,
+            k: 1,
+            ..base
+        },
     ]
 }
 

@@ -44,6 +44,7 @@ shaders! {
     MATMUL = "matmul";
     CONV2D = "conv2d";
     CONV2D_SUBGROUP = "conv2d_subgroup", true;
+    CONV3X3_ROWS = "conv3x3_rows", true;
     RESIZE = "resize";
     BATCH_NORM = "batch_norm";
     RENDER = "render";

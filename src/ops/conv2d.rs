@@ -6,7 +6,7 @@
 //! weight-gradient GEMM over output pixels, split for parallelism.
 
 use crate::error::{shape_err, Result};
-use crate::ops::{conv2d_subgroup, dim, launch, per_element};
+use crate::ops::{conv2d_subgroup, conv3x3_rows, dim, launch, per_element};
 use crate::shaders;
 use crate::tensor::{DType, Tensor};
 
@@ -209,6 +209,9 @@ fn gather(
         Side::Forward => [g.n, g.k, g.oh, g.ow],
         Side::InputGrad => [g.n, g.c, g.h, g.w],
     };
+    if src.gpu().subgroup8() && conv3x3_rows::applies(g) {
+        return conv3x3_rows::gather(src, weight, bias, g, side);
+    }
     if src.gpu().subgroup8() {
         return conv2d_subgroup::gather(src, weight, bias, g, side, out_shape);
     }

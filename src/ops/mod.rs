@@ -7,6 +7,7 @@ pub mod bicubic;
 pub mod channels;
 pub mod conv2d;
 mod conv2d_subgroup;
+mod conv3x3_rows;
 pub mod det_loss;
 pub mod elementwise;
 pub mod jsd;

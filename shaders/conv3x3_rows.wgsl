@@ -1,0 +1,149 @@
+// 3x3 convolutions with stride 1 and padding 1 (most of HRNet and the keypoint
+// heads) for adapters with 8-lane subgroups (lavapipe). The general GEMM of
+// conv2d_subgroup.wgsl loads one image value per tap; here each lane computes
+// 4 adjacent output pixels x 16 output channels and loads, per input channel
+// and kernel row, the 6-value row segment that the 3 taps of that row share
+// across its 4 pixels: half the image loads per multiply-add. The 3 taps x 16
+// weights of a (channel, kernel row) are loaded once across the 8 lanes (two
+// vec4 each) and shared with subgroupShuffle.
+//
+// The input gradient of such a convolution is one too (weights transposed and
+// flipped, see `pack`), so it runs on the same kernel.
+
+struct Params {
+    src_channels: u32,
+    dst_channels: u32,
+    height: u32,
+    width: u32,
+    batch: u32,
+    // 4-pixel blocks per row
+    blocks: u32,
+    has_bias: u32,
+    // pack: 0 forward (weight [dst, src, 3, 3]); 1 input gradient (weight [src, dst, 3, 3], flipped)
+    pack_mode: u32,
+}
+
+@group(0) @binding(0) var<uniform> p: Params;
+// forward: the image; pack: the weight
+@group(0) @binding(1) var<storage, read> src: array<f32>;
+// packed weights: [dst block of 16][src channel][kernel row][slot 0..15] vec4,
+// slot = kx * 4 + (columns 4j..4j+3), slots 12..15 zero
+@group(0) @binding(2) var<storage, read> mat: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> bias: array<f32>;
+// forward: the output; pack: the packed weights
+@group(0) @binding(4) var<storage, read_write> dst: array<f32>;
+
+@compute @workgroup_size(256)
+fn pack(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = gid.x + gid.y * groups.x * 256u;
+    let blocks = (p.dst_channels + 15u) / 16u;
+    if i >= blocks * p.src_channels * 3u * 64u {
+        return;
+    }
+    let e = i % 64u;
+    let ky = (i / 64u) % 3u;
+    let c = (i / 192u) % p.src_channels;
+    let kb = i / (192u * p.src_channels);
+    let kx = e / 16u;
+    let col = kb * 16u + e % 16u;
+    var v = 0.0;
+    if kx < 3u && col < p.dst_channels {
+        if p.pack_mode == 0u {
+            v = src[((col * p.src_channels + c) * 3u + ky) * 3u + kx];
+        } else {
+            v = src[((c * p.dst_channels + col) * 3u + 2u - ky) * 3u + 2u - kx];
+        }
+    }
+    dst[i] = v;
+}
+
+// src at (row y of image-channel plane `plane`, column x), zero outside the image
+fn at(plane: u32, y: i32, x: i32) -> f32 {
+    let inside = u32(y) < p.height && u32(x) < p.width;
+    let index = (plane * p.height + u32(select(0, y, inside))) * p.width + u32(select(0, x, inside));
+    return select(0.0, src[index], inside);
+}
+
+fn store(n: u32, y: u32, x: u32, col0: u32, acc: array<vec4<f32>, 4>) {
+    if x >= p.width {
+        return;
+    }
+    for (var j = 0u; j < 16u; j++) {
+        let col = col0 + j;
+        if col < p.dst_channels {
+            var v = acc[j / 4u][j % 4u];
+            if p.has_bias == 1u {
+                v += bias[col];
+            }
+            dst[((n * p.dst_channels + col) * p.height + y) * p.width + x] = v;
+        }
+    }
+}
+
+@compute @workgroup_size(64)
+fn forward(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>, @builtin(subgroup_invocation_id) lane: u32) {
+    let blocks = p.batch * p.height * p.blocks;
+    let block = (wg.x + wg.y * groups.x) * 64u + li;
+    // lanes past the end compute a copy of the last block: they take part in the shuffles
+    let b = min(block, blocks - 1u);
+    let xb = b % p.blocks;
+    let y = (b / p.blocks) % p.height;
+    let n = b / (p.blocks * p.height);
+    let x0 = i32(xb * 4u);
+    let kb = wg.z;
+    var a00 = vec4<f32>(0.0); var a01 = vec4<f32>(0.0); var a02 = vec4<f32>(0.0); var a03 = vec4<f32>(0.0);
+    var a10 = vec4<f32>(0.0); var a11 = vec4<f32>(0.0); var a12 = vec4<f32>(0.0); var a13 = vec4<f32>(0.0);
+    var a20 = vec4<f32>(0.0); var a21 = vec4<f32>(0.0); var a22 = vec4<f32>(0.0); var a23 = vec4<f32>(0.0);
+    var a30 = vec4<f32>(0.0); var a31 = vec4<f32>(0.0); var a32 = vec4<f32>(0.0); var a33 = vec4<f32>(0.0);
+    for (var c = 0u; c < p.src_channels; c++) {
+        let plane = n * p.src_channels + c;
+        for (var ky = 0u; ky < 3u; ky++) {
+            let slots = ((kb * p.src_channels + c) * 3u + ky) * 16u;
+            let lo = mat[slots + lane];
+            let hi = mat[slots + 8u + lane];
+            let sy = i32(y + ky) - 1;
+            let r0 = at(plane, sy, x0 - 1);
+            let r1 = at(plane, sy, x0);
+            let r2 = at(plane, sy, x0 + 1);
+            let r3 = at(plane, sy, x0 + 2);
+            let r4 = at(plane, sy, x0 + 3);
+            let r5 = at(plane, sy, x0 + 4);
+            // kx = 0: slots 0..3
+            var w0 = subgroupShuffle(lo, 0u);
+            var w1 = subgroupShuffle(lo, 1u);
+            var w2 = subgroupShuffle(lo, 2u);
+            var w3 = subgroupShuffle(lo, 3u);
+            a00 = fma(vec4(r0), w0, a00); a01 = fma(vec4(r0), w1, a01); a02 = fma(vec4(r0), w2, a02); a03 = fma(vec4(r0), w3, a03);
+            a10 = fma(vec4(r1), w0, a10); a11 = fma(vec4(r1), w1, a11); a12 = fma(vec4(r1), w2, a12); a13 = fma(vec4(r1), w3, a13);
+            a20 = fma(vec4(r2), w0, a20); a21 = fma(vec4(r2), w1, a21); a22 = fma(vec4(r2), w2, a22); a23 = fma(vec4(r2), w3, a23);
+            a30 = fma(vec4(r3), w0, a30); a31 = fma(vec4(r3), w1, a31); a32 = fma(vec4(r3), w2, a32); a33 = fma(vec4(r3), w3, a33);
+            // kx = 1: slots 4..7
+            w0 = subgroupShuffle(lo, 4u);
+            w1 = subgroupShuffle(lo, 5u);
+            w2 = subgroupShuffle(lo, 6u);
+            w3 = subgroupShuffle(lo, 7u);
+            a00 = fma(vec4(r1), w0, a00); a01 = fma(vec4(r1), w1, a01); a02 = fma(vec4(r1), w2, a02); a03 = fma(vec4(r1), w3, a03);
+            a10 = fma(vec4(r2), w0, a10); a11 = fma(vec4(r2), w1, a11); a12 = fma(vec4(r2), w2, a12); a13 = fma(vec4(r2), w3, a13);
+            a20 = fma(vec4(r3), w0, a20); a21 = fma(vec4(r3), w1, a21); a22 = fma(vec4(r3), w2, a22); a23 = fma(vec4(r3), w3, a23);
+            a30 = fma(vec4(r4), w0, a30); a31 = fma(vec4(r4), w1, a31); a32 = fma(vec4(r4), w2, a32); a33 = fma(vec4(r4), w3, a33);
+            // kx = 2: slots 8..11
+            w0 = subgroupShuffle(hi, 0u);
+            w1 = subgroupShuffle(hi, 1u);
+            w2 = subgroupShuffle(hi, 2u);
+            w3 = subgroupShuffle(hi, 3u);
+            a00 = fma(vec4(r2), w0, a00); a01 = fma(vec4(r2), w1, a01); a02 = fma(vec4(r2), w2, a02); a03 = fma(vec4(r2), w3, a03);
+            a10 = fma(vec4(r3), w0, a10); a11 = fma(vec4(r3), w1, a11); a12 = fma(vec4(r3), w2, a12); a13 = fma(vec4(r3), w3, a13);
+            a20 = fma(vec4(r4), w0, a20); a21 = fma(vec4(r4), w1, a21); a22 = fma(vec4(r4), w2, a22); a23 = fma(vec4(r4), w3, a23);
+            a30 = fma(vec4(r5), w0, a30); a31 = fma(vec4(r5), w1, a31); a32 = fma(vec4(r5), w2, a32); a33 = fma(vec4(r5), w3, a33);
+        }
+    }
+    if block >= blocks {
+        return;
+    }
+    let col0 = kb * 16u;
+    let x = u32(x0);
+    store(n, y, x, col0, array(a00, a01, a02, a03));
+    store(n, y, x + 1u, col0, array(a10, a11, a12, a13));
+    store(n, y, x + 2u, col0, array(a20, a21, a22, a23));
+    store(n, y, x + 3u, col0, array(a30, a31, a32, a33));
+}

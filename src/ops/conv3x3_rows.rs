@@ -1,0 +1,85 @@
+//! 3x3, stride-1, padding-1 convolutions on the row-segment kernel of
+//! `conv3x3_rows.wgsl` (8-lane subgroups), forward and input gradient.
+
+use crate::error::Result;
+use crate::ops::conv2d::{ConvGeometry, ConvSpec, Side};
+use crate::ops::{dim, launch, per_element};
+use crate::shaders;
+use crate::tensor::{DType, Tensor};
+
+#[repr(C)]
+#[derive(Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
+struct Params {
+    src_channels: u32,
+    dst_channels: u32,
+    height: u32,
+    width: u32,
+    batch: u32,
+    blocks: u32,
+    has_bias: u32,
+    pack_mode: u32,
+}
+
+/// Output pixels per lane along a row, and output channels per lane.
+const PIX: usize = 4;
+const COLS: usize = 16;
+const WORKGROUP: usize = 64;
+/// vec4 slots of packed weights per (16-column block, source channel, kernel row).
+const SLOTS: usize = 16;
+
+/// Whether the geometry is one this kernel runs (both of its sides are).
+pub(crate) fn applies(g: &ConvGeometry) -> bool {
+    (g.kh, g.kw) == (3, 3) && g.spec == ConvSpec::new(1, 1)
+}
+
+/// dst = the `side` of the 3x3 convolution `g` applied to src.
+pub(crate) fn gather(
+    src: &Tensor,
+    weight: &Tensor,
+    bias: Option<&Tensor>,
+    g: &ConvGeometry,
+    side: Side,
+) -> Result<Tensor> {
+    let op = "conv2d";
+    let gpu = src.gpu();
+    let (src_channels, dst_channels) = match side {
+        Side::Forward => (g.c, g.k),
+        Side::InputGrad => (g.k, g.c),
+    };
+    let blocks = g.w.div_ceil(PIX);
+    let params = Params {
+        src_channels: dim(op, src_channels)?,
+        dst_channels: dim(op, dst_channels)?,
+        height: dim(op, g.h)?,
+        width: dim(op, g.w)?,
+        batch: dim(op, g.n)?,
+        blocks: dim(op, blocks)?,
+        has_bias: bias.is_some() as u32,
+        pack_mode: (side == Side::InputGrad) as u32,
+    };
+    let col_blocks = dst_channels.div_ceil(COLS);
+    let packed_len = col_blocks * src_channels * 3 * SLOTS * 4;
+    let packed = Tensor::empty(gpu, op, &[packed_len], DType::F32)?;
+    let t = [weight, weight, weight, &packed];
+    launch(
+        gpu,
+        &shaders::CONV3X3_ROWS,
+        "pack",
+        &params,
+        &t,
+        per_element(gpu, packed_len)?,
+    )?;
+    let out = Tensor::empty(gpu, op, &[g.n, dst_channels, g.h, g.w], DType::F32)?;
+    let lanes = g.n * g.h * blocks;
+    let groups = gpu.grid(lanes.div_ceil(WORKGROUP) as u64, dim(op, col_blocks)?)?;
+    let bias = bias.unwrap_or(&packed);
+    launch(
+        gpu,
+        &shaders::CONV3X3_ROWS,
+        "forward",
+        &params,
+        &[src, &packed, bias, &out],
+        groups,
+    )?;
+    Ok(out)
+}
