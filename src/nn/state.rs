@@ -90,22 +90,35 @@ pub fn load(path: &Path) -> Result<StateDict> {
 
 impl StateDict {
     /// Writes every tensor of `module` from this file; names and shapes must
-    /// match exactly, both ways.
+    /// match exactly, both ways. Everything is checked before anything is
+    /// written, so a mismatched file leaves the module as it was.
     pub fn apply(&self, module: &dyn Module) -> Result<()> {
+        self.check(module)?;
+        let mut failure = None;
+        module.visit("", &mut |name, entry| {
+            if failure.is_none() {
+                failure = entry.tensor().write_f32(&self.tensors[&name].1).err();
+            }
+        });
+        failure.map_or(Ok(()), Err)
+    }
+
+    /// Whether this file has exactly the tensors of `module`, with their shapes.
+    fn check(&self, module: &dyn Module) -> Result<()> {
         let mut seen = Vec::new();
         let mut failure = None;
         module.visit("", &mut |name, entry| {
             if failure.is_some() {
                 return;
             }
-            let t = entry.tensor();
+            let expected = entry.tensor().shape();
             failure = match self.tensors.get(&name) {
                 None => Some(file_err(&self.path, format!("has no tensor {name}"))),
-                Some((shape, _)) if shape != t.shape() => Some(file_err(
+                Some((shape, _)) if shape != expected => Some(file_err(
                     &self.path,
-                    format!("{name} is {shape:?}, the model expects {:?}", t.shape()),
+                    format!("{name} is {shape:?}, the model expects {expected:?}"),
                 )),
-                Some((_, values)) => t.write_f32(values).err(),
+                Some(_) => None,
             };
             seen.push(name);
         });
