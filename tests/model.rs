@@ -250,6 +250,7 @@ fn a_resumed_run_matches_an_uninterrupted_one_bit_for_bit() {
         validate_every: 0,
         validation_images: 0,
         resume: false,
+        pretrained_backbone: None,
         stop_after: None,
         workers: 2,
         progress: false,

@@ -50,6 +50,12 @@ pub struct TrainArgs {
     /// Continue from the checkpoint in --out (same seed, same data order, same optimiser state).
     #[arg(long)]
     pub resume: bool,
+    /// Start the backbone from these weights instead of a random initialisation:
+    /// ImageNet HRNet converted by tools/convert_hrnet_imagenet.py (W32, for
+    /// --config faithful). Not used by --resume when the checkpoint exists: it
+    /// already has the weights.
+    #[arg(long, value_name = "FILE")]
+    pub pretrained_backbone: Option<PathBuf>,
     /// Stop after this many steps of this call (checkpoint written); continue later with --resume.
     #[arg(long)]
     pub stop_after: Option<usize>,
@@ -79,6 +85,7 @@ pub fn run(args: TrainArgs) -> Result<(), Box<dyn std::error::Error>> {
         validate_every: args.validate_every,
         validation_images: args.validation_images,
         resume: args.resume,
+        pretrained_backbone: args.pretrained_backbone,
         stop_after: args.stop_after,
         workers: args.workers,
         progress: !args.quiet,
@@ -91,6 +98,14 @@ pub fn run(args: TrainArgs) -> Result<(), Box<dyn std::error::Error>> {
             .collect::<Vec<_>>()
             .join(", ")
     };
+    if let (Some(report), Some(path)) = (&summary.pretrained, &opts.pretrained_backbone) {
+        println!(
+            "backbone from {}: {} tensors ({} classification-head tensors skipped)",
+            path.display(),
+            report.loaded,
+            report.skipped
+        );
+    }
     println!("first step: {}", show(&summary.first));
     println!("last step:  {}", show(&summary.last));
     if let Some(v) = &summary.validation {

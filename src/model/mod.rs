@@ -1,7 +1,7 @@
 //! The ROPE network: configs, the HRNet backbone, the detector's heads, the
 //! CPU detection logic between them (`sampling`: matching and balanced
 //! sampling; `proposals`: RPN proposals, box-head detections, training
-//! targets), the training losses and inference.
+//! targets), the training losses, inference, and pretrained backbone weights.
 
 mod blocks;
 pub mod config;
@@ -11,6 +11,7 @@ pub mod input;
 mod losses;
 pub mod object;
 mod predict;
+pub mod pretrained;
 pub mod proposals;
 pub mod rope;
 mod rpn;

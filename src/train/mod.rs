@@ -22,6 +22,7 @@ use crate::data::oba::ObaConfig;
 use crate::error::{Error, Result};
 use crate::gpu::Gpu;
 use crate::model::input::prepare;
+use crate::model::pretrained::{load_backbone, LoadReport};
 use crate::model::{ImageTargets, ObjectModel, Rope, RopeConfig};
 use crate::nn::Module;
 use crate::ops::optim::{AdamConfig, LrSchedule};
@@ -49,6 +50,10 @@ pub struct TrainOptions {
     /// Test images used for validation.
     pub validation_images: usize,
     pub resume: bool,
+    /// Backbone weights to start from (ImageNet HRNet, converted by
+    /// `tools/convert_hrnet_imagenet.py`); not used when resuming, as the
+    /// checkpoint has the weights.
+    pub pretrained_backbone: Option<PathBuf>,
     /// Stop (with a checkpoint) once this many steps ran in this call, as if
     /// interrupted: long runs in time-limited sessions, and resume tests.
     pub stop_after: Option<usize>,
@@ -68,6 +73,8 @@ pub struct TrainSummary {
     /// The final weights, or the checkpoint when stopped early.
     pub weights: PathBuf,
     pub validation: Option<Validation>,
+    /// What `pretrained_backbone` loaded (None when not asked or resumed).
+    pub pretrained: Option<LoadReport>,
 }
 
 /// The final weights file in the output folder.
@@ -144,6 +151,7 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
 
     let checkpoint_path = opts.out.join(CHECKPOINT_FILE);
     let mut adam = Adam::new(AdamConfig::default());
+    let mut pretrained = None;
     let (model, start) = if opts.resume && checkpoint_path.exists() {
         let (model, step, _) = load_checkpoint(gpu, &checkpoint_path, &mut adam)?;
         if model.config != opts.config {
@@ -154,7 +162,11 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         }
         (model, step)
     } else {
-        (Rope::new(gpu, &opts.config, opts.seed)?, 0)
+        let model = Rope::new(gpu, &opts.config, opts.seed)?;
+        if let Some(path) = &opts.pretrained_backbone {
+            pretrained = Some(load_backbone(&model, path)?);
+        }
+        (model, 0)
     };
     let params: Vec<_> = model.parameters().into_iter().map(|(_, v)| v).collect();
     adam.init_state(&params)?;
@@ -249,6 +261,7 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
             seconds: started.elapsed().as_secs_f64(),
             weights: checkpoint_path,
             validation: None,
+            pretrained,
         });
     }
     let validation = validation_split
@@ -268,6 +281,7 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         seconds: started.elapsed().as_secs_f64(),
         weights,
         validation,
+        pretrained,
     })
 }
 
