@@ -135,7 +135,8 @@ fn roi_align_and_gradient_match_reference() {
     let mut r = rng(50);
     // (features, spec): ROPE's box head (7x7, aligned = false) and keypoint
     // heads (28x28, aligned = true) at scale 1/4 and sampling 2, smaller maps;
-    // adaptive sampling; odd and non-square sizes; batch > 1
+    // adaptive sampling; odd and non-square sizes; batch > 1; channel counts
+    // around the backward's 8 per invocation
     let cases = [
         ([2, 3, 9, 11], spec([7, 7], 0.25, 2, false)),
         ([1, 2, 10, 12], spec([28, 28], 0.25, 2, true)),
@@ -143,6 +144,9 @@ fn roi_align_and_gradient_match_reference() {
         ([3, 5, 8, 7], spec([4, 6], 1.0, 0, true)),
         ([1, 1, 5, 6], spec([3, 3], 0.25, 3, false)),
         ([2, 1, 7, 5], spec([5, 3], 0.5, -1, true)),
+        // more channels than one invocation's 8 of the backward, not a multiple of them
+        ([2, 11, 6, 9], spec([7, 7], 0.25, 2, false)),
+        ([1, 9, 5, 6], spec([14, 14], 0.25, 2, true)),
     ];
     for (dims, spec) in cases {
         let [n, c, h, w] = dims;

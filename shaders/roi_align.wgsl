@@ -5,10 +5,11 @@
 // atomics. RoIAlign is separable: a bin's value is sum_y sum_x wy(bin_y, y)
 // wx(bin_x, x) f(y, x) / count, where wy sums the bilinear weights that the
 // bin's samples along y give row y (likewise wx). A first pass bounds each
-// RoI's footprint on the map and a second tabulates wy and wx per RoI; then one
-// invocation per feature pixel (and 4 channels) walks the RoIs whose footprint
-// holds it and the bins that reach it, multiplying table entries. The sum
-// order is fixed, so gradients are bit-for-bit reproducible.
+// RoI's footprint on the map, a second tabulates wy and wx per RoI, a third
+// lays the output gradient out channels-last; then one invocation per feature
+// pixel (and 8 channels, two vec4 loads) walks the RoIs whose footprint holds
+// it and the bins that reach it, multiplying table entries. The sum order is
+// fixed, so gradients are bit-for-bit reproducible.
 //
 // Garbage boxes never read out of bounds: a non-finite box or a batch index
 // outside [0, N) gives a RoI with no samples (zeros), adaptive grids are capped
@@ -39,6 +40,11 @@ struct Params {
 // backward: per RoI, wy as [pooled_h, height] and then, after all RoIs' wy
 // (rois * pooled_h * height entries), wx as [pooled_w, width]
 @group(0) @binding(5) var<storage, read_write> weights: array<f32>;
+// backward: the output gradient channels-last, [rois, pooled_h * pooled_w,
+// channels rounded up to 8] (zero padded), so that the gather loads 8
+// channels with two vec4 loads
+@group(0) @binding(6) var<storage, read_write> grad_t: array<f32>;
+@group(0) @binding(6) var<storage, read> grad_t4: array<vec4<f32>>;
 
 const MAX_GRID: u32 = 256u;
 
@@ -278,21 +284,42 @@ fn bins_reaching(cell: u32, start: f32, bin_size: f32, grid: u32, pooled: u32) -
     return vec2<u32>(samples.x / grid, (samples.y - 1u) / grid + 1u);
 }
 
-// Pass 3 of the backward, the gather. One invocation per feature pixel and 4
+fn padded_channels() -> u32 {
+    return (p.channels + 7u) / 8u * 8u;
+}
+
+// Pass 3 of the backward: the output gradient channels-last (src is [rois,
+// channels, bins]).
+@compute @workgroup_size(256)
+fn channels_last(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = linear_id(gid, groups);
+    let cp = padded_channels();
+    let bins = p.pooled_h * p.pooled_w;
+    if i >= p.rois * bins * cp {
+        return;
+    }
+    let c = i % cp;
+    let b = (i / cp) % bins;
+    let r = i / (cp * bins);
+    grad_t[i] = select(0.0, src[(r * p.channels + min(c, p.channels - 1u)) * bins + b], c < p.channels);
+}
+
+// Pass 4 of the backward, the gather. One invocation per feature pixel and 8
 // channels, which share the RoI geometry and the table entries.
 @compute @workgroup_size(256)
 fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = linear_id(gid, groups);
-    let quads = (p.channels + 3u) / 4u;
-    if i >= p.batch * quads * p.height * p.width {
+    let octs = padded_channels() / 8u;
+    if i >= p.batch * octs * p.height * p.width {
         return;
     }
     let cx = i % p.width;
     let cy = (i / p.width) % p.height;
-    let c = ((i / (p.width * p.height)) % quads) * 4u;
-    let image = i / (p.width * p.height * quads);
+    let oct = (i / (p.width * p.height)) % octs;
+    let image = i / (p.width * p.height * octs);
     let wx_base = p.rois * p.pooled_h * p.height;
-    var acc = vec4<f32>(0.0);
+    var acc0 = vec4<f32>(0.0);
+    var acc1 = vec4<f32>(0.0);
     for (var r = 0u; r < p.rois; r++) {
         let f = footprints[r];
         if cy < f.x || cy > f.y || cx < f.z || cx > f.w {
@@ -304,22 +331,26 @@ fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
         }
         let by_range = bins_reaching(cy, q.start_y, q.bin_h, q.grid_h, p.pooled_h);
         let bx_range = bins_reaching(cx, q.start_x, q.bin_w, q.grid_w, p.pooled_w);
-        let plane = (r * p.channels + quad(c)) * p.pooled_h;
-        var sum = vec4<f32>(0.0);
+        var sum0 = vec4<f32>(0.0);
+        var sum1 = vec4<f32>(0.0);
         for (var by = by_range.x; by < by_range.y; by++) {
             let wy = weights[(r * p.pooled_h + by) * p.height + cy];
             if wy == 0.0 {
                 continue;
             }
-            let rows = (plane + by) * p.pooled_w;
+            let row = ((r * p.pooled_h + by) * p.pooled_w) * octs + oct;
             for (var bx = bx_range.x; bx < bx_range.y; bx++) {
-                let wx = weights[wx_base + (r * p.pooled_w + bx) * p.width + cx];
-                let o = rows + bx;
-                sum += wy * wx * vec4<f32>(src[o.x], src[o.y], src[o.z], src[o.w]);
+                let w = wy * weights[wx_base + (r * p.pooled_w + bx) * p.width + cx];
+                let o = (row + bx * octs) * 2u;
+                sum0 += w * grad_t4[o];
+                sum1 += w * grad_t4[o + 1u];
             }
         }
-        acc += sum / q.count;
+        acc0 += sum0 / q.count;
+        acc1 += sum1 / q.count;
     }
     let pixels = p.height * p.width;
-    store(image * p.channels * pixels + cy * p.width + cx, c, pixels, acc);
+    let base = image * p.channels * pixels + cy * p.width + cx;
+    store(base, oct * 8u, pixels, acc0);
+    store(base, oct * 8u + 4u, pixels, acc1);
 }

@@ -146,11 +146,14 @@ pub fn roi_align_backward(
     let [ph, pw] = spec.output;
     let table = rois * (ph * h + pw * w);
     let weights = Tensor::empty(gpu, op, &[table], DType::F32)?;
-    let tensors = [grad, boxes, &out, &footprints, &weights];
+    let padded = c.next_multiple_of(8);
+    let channels_last = Tensor::empty(gpu, op, &[rois * ph * pw * padded], DType::F32)?;
+    let tensors = [grad, boxes, &out, &footprints, &weights, &channels_last];
     dispatch("footprint", &p, &tensors, rois)?;
     dispatch("axis_weights", &p, &tensors, table)?;
-    // one invocation per feature pixel and 4 channels
-    dispatch("backward", &p, &tensors, n * c.div_ceil(4) * h * w)?;
+    dispatch("channels_last", &p, &tensors, rois * ph * pw * padded)?;
+    // one invocation per feature pixel and 8 channels
+    dispatch("backward", &p, &tensors, n * (padded / 8) * h * w)?;
     Ok(out)
 }
 
