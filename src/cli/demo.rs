@@ -92,6 +92,8 @@ pub fn run(args: DemoArgs) -> Result<(), Box<dyn std::error::Error>> {
             test: args.images,
             occluded_test: occluded,
             seed,
+            // as the shipped weights' training images (weights/README.md)
+            background: synth::Background::Procedural,
             ..synth::SynthConfig::default()
         };
         synth::synthesize(&gpu, &object, &data, &cfg)?;
