@@ -86,10 +86,11 @@ fn channel_reduce(@builtin(local_invocation_index) lane: u32, @builtin(workgroup
     var acc = vec2(0.0);
     if c < p.channels {
         let mc = mean_of(c);
-        for (var o = 0u; o < p.outer; o++) {
-            let base = (o * p.channels + c) * p.inner;
-            let end = min(base + p.inner, p.count);
-            for (var i = base + lane; i < end; i += 256u) {
+        // lanes stride over the whole (outer, inner) plane of the channel, so
+        // that a short inner extent (1 for an [M, C] matrix) keeps them busy
+        for (var j = lane; j < p.outer * p.inner; j += 256u) {
+            let i = ((j / p.inner) * p.channels + c) * p.inner + j % p.inner;
+            if i < p.count {
                 var yv = 0.0;
                 if p.mode >= 2u {
                     yv = y[i];
