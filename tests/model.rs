@@ -12,7 +12,7 @@ use rope_gpu::autograd::no_grad;
 use rope_gpu::data::builtin::builtin;
 use rope_gpu::data::synth::{synthesize, Background, SynthConfig, SynthObject};
 use rope_gpu::model::input::{prepare, NetworkInput};
-use rope_gpu::model::{ImageTargets, Rope, RopeConfig};
+use rope_gpu::model::{ImageTargets, Rope, RopeConfig, Variant};
 use rope_gpu::nn::{self, Module};
 use rope_gpu::train::{train, TrainOptions, WEIGHTS_FILE};
 use rope_gpu::Gpu;
@@ -233,7 +233,7 @@ fn tensors(path: &std::path::Path) -> BTreeMap<String, (Vec<usize>, Vec<f32>)> {
 }
 
 #[test]
-fn a_resumed_run_matches_an_uninterrupted_one_bit_for_bit() {
+fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     let data = dataset();
     let gpu = Gpu::shared().unwrap();
     let opts = |out: PathBuf| TrainOptions {
@@ -251,6 +251,7 @@ fn a_resumed_run_matches_an_uninterrupted_one_bit_for_bit() {
         validation_images: 0,
         resume: false,
         pretrained_backbone: None,
+        init_weights: None,
         stop_after: None,
         workers: 2,
         progress: false,
@@ -307,4 +308,34 @@ fn a_resumed_run_matches_an_uninterrupted_one_bit_for_bit() {
         .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()?["step"].as_u64())
         .collect();
     assert_eq!(steps, (0..6).collect::<Vec<_>>());
+
+    // --init-weights: a new run starts from the finished one's parameters
+    // (lr 0 keeps them; batch norm's running statistics still move)
+    let weights = whole.join(WEIGHTS_FILE);
+    let again = temp("again");
+    train(
+        &gpu,
+        &TrainOptions {
+            init_weights: Some(weights.clone()),
+            steps: 1,
+            lr: 0.0,
+            ..opts(again.clone())
+        },
+    )
+    .unwrap();
+    let c = tensors(&again.join(WEIGHTS_FILE));
+    for (name, _) in initial.parameters() {
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&c[&name].1), bits(&a[&name].1), "{name}");
+    }
+    let other = TrainOptions {
+        init_weights: Some(weights),
+        config: RopeConfig {
+            variant: Variant::Mv1,
+            ..RopeConfig::tiny()
+        },
+        ..opts(temp("other"))
+    };
+    let err = train(&gpu, &other).unwrap_err().to_string();
+    assert!(err.contains("config differs"), "{err}");
 }

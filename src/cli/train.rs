@@ -56,6 +56,12 @@ pub struct TrainArgs {
     /// already has the weights.
     #[arg(long, value_name = "FILE")]
     pub pretrained_backbone: Option<PathBuf>,
+    /// Start the whole model from a weights file of the same config and variant
+    /// (what `train` or `export` wrote) with a fresh optimiser and schedule:
+    /// fine-tuning, or training a shipped model further in a new run. Not used
+    /// by --resume when the checkpoint exists.
+    #[arg(long, value_name = "FILE", conflicts_with = "pretrained_backbone")]
+    pub init_weights: Option<PathBuf>,
     /// Stop after this many steps of this call (checkpoint written); continue later with --resume.
     #[arg(long)]
     pub stop_after: Option<usize>,
@@ -86,6 +92,7 @@ pub fn run(args: TrainArgs) -> Result<(), Box<dyn std::error::Error>> {
         validation_images: args.validation_images,
         resume: args.resume,
         pretrained_backbone: args.pretrained_backbone,
+        init_weights: args.init_weights,
         stop_after: args.stop_after,
         workers: args.workers,
         progress: !args.quiet,

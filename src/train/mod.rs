@@ -54,6 +54,9 @@ pub struct TrainOptions {
     /// `tools/convert_hrnet_imagenet.py`); not used when resuming, as the
     /// checkpoint has the weights.
     pub pretrained_backbone: Option<PathBuf>,
+    /// A weights file of the same config to start the whole model from (fresh
+    /// optimiser and schedule); not used when resuming.
+    pub init_weights: Option<PathBuf>,
     /// Stop (with a checkpoint) once this many steps ran in this call, as if
     /// interrupted: long runs in time-limited sessions, and resume tests.
     pub stop_after: Option<usize>,
@@ -161,6 +164,15 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
             )));
         }
         (model, step)
+    } else if let Some(path) = &opts.init_weights {
+        let (model, _) = Rope::load(gpu, path)?;
+        if model.config != opts.config {
+            return Err(Error::Training(format!(
+                "{}: these weights' config differs from --config (and --variant)",
+                path.display()
+            )));
+        }
+        (model, 0)
     } else {
         let model = Rope::new(gpu, &opts.config, opts.seed)?;
         if let Some(path) = &opts.pretrained_backbone {
