@@ -8,7 +8,10 @@
 // vec4 each) and shared with subgroupShuffle.
 //
 // The input gradient of such a convolution is one too (weights transposed and
-// flipped, see `pack`), so it runs on the same kernel.
+// flipped, see `pack`), so it runs on the same kernel. The weight gradient
+// (`weight_grad`) turns the roles around: each lane owns one (input channel,
+// kernel row) and its 3 taps x 16 output channels, and the output gradient,
+// laid out channels-last first (`channels_last`), is what the lanes share.
 
 struct Params {
     src_channels: u32,
@@ -21,6 +24,8 @@ struct Params {
     has_bias: u32,
     // pack: 0 forward (weight [dst, src, 3, 3]); 1 input gradient (weight [src, dst, 3, 3], flipped)
     pack_mode: u32,
+    // weight_grad: 4-pixel blocks per split of the pixels
+    split_len: u32,
 }
 
 @group(0) @binding(0) var<uniform> p: Params;
@@ -30,8 +35,12 @@ struct Params {
 // slot = kx * 4 + (columns 4j..4j+3), slots 12..15 zero
 @group(0) @binding(2) var<storage, read> mat: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
-// forward: the output; pack: the packed weights
+// forward: the output; pack: the packed weights; channels_last: the output
+// gradient as [batch, height, width, dst channels rounded up to 16] (zero
+// padded); weight_grad: partial sums [split, dst channel, src channel * 9]
 @group(0) @binding(4) var<storage, read_write> dst: array<f32>;
+// weight_grad: the output of channels_last, four channels at a time
+@group(0) @binding(5) var<storage, read> grad4: array<vec4<f32>>;
 
 @compute @workgroup_size(256)
 fn pack(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
@@ -146,4 +155,117 @@ fn forward(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wg: 
     store(n, y, x + 1u, col0, array(a10, a11, a12, a13));
     store(n, y, x + 2u, col0, array(a20, a21, a22, a23));
     store(n, y, x + 3u, col0, array(a30, a31, a32, a33));
+}
+
+fn padded_dst() -> u32 {
+    return (p.dst_channels + 15u) / 16u * 16u;
+}
+
+// src is the output gradient [batch, dst channels, height, width]
+@compute @workgroup_size(256)
+fn channels_last(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = gid.x + gid.y * groups.x * 256u;
+    let kp = padded_dst();
+    let pixels = p.height * p.width;
+    if i >= p.batch * pixels * kp {
+        return;
+    }
+    let k = i % kp;
+    let pixel = (i / kp) % pixels;
+    let n = i / (kp * pixels);
+    let source = (n * p.dst_channels + min(k, p.dst_channels - 1u)) * pixels + pixel;
+    dst[i] = select(0.0, src[source], k < p.dst_channels);
+}
+
+// 4 gradient channels (j) of the column block at pixel x of row (n, y); zero past the row
+fn grad_at(n: u32, y: u32, x: u32, kb: u32, j: u32) -> vec4<f32> {
+    let at = ((n * p.height + y) * p.width + min(x, p.width - 1u)) * (padded_dst() / 4u) + kb * 4u + j;
+    return select(vec4(0.0), grad4[at], x < p.width);
+}
+
+fn store_taps(t: u32, kx: u32, col0: u32, split: u32, acc: array<vec4<f32>, 4>) {
+    let rows = p.src_channels * 9u;
+    for (var j = 0u; j < 16u; j++) {
+        let k = col0 + j;
+        if k < p.dst_channels {
+            dst[(split * p.dst_channels + k) * rows + t * 3u + kx] = acc[j / 4u][j % 4u];
+        }
+    }
+}
+
+// Partial dW[k, c, ky, kx] over one split of the 4-pixel blocks: lane t owns
+// (c, ky) = (t / 3, t % 3); all lanes of a subgroup walk the same blocks and
+// share each block's 4 pixels x 16 gradient channels (two vec4 loads a lane).
+@compute @workgroup_size(64)
+fn weight_grad(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(subgroup_invocation_id) lane: u32) {
+    let triples = p.src_channels * 3u;
+    let t = wg.x * 64u + li;
+    // a subgroup with no real (c, ky) has nothing to add (subgroupAll keeps the exit uniform)
+    if subgroupAll(t >= triples) {
+        return;
+    }
+    let c = min(t, triples - 1u) / 3u;
+    let ky = min(t, triples - 1u) % 3u;
+    let kb = wg.y;
+    let split = wg.z;
+    let blocks = p.batch * p.height * p.blocks;
+    let start = split * p.split_len;
+    let end = min(start + p.split_len, blocks);
+    var a00 = vec4<f32>(0.0); var a01 = vec4<f32>(0.0); var a02 = vec4<f32>(0.0); var a03 = vec4<f32>(0.0);
+    var a10 = vec4<f32>(0.0); var a11 = vec4<f32>(0.0); var a12 = vec4<f32>(0.0); var a13 = vec4<f32>(0.0);
+    var a20 = vec4<f32>(0.0); var a21 = vec4<f32>(0.0); var a22 = vec4<f32>(0.0); var a23 = vec4<f32>(0.0);
+    for (var b = start; b < end; b++) {
+        let xb = b % p.blocks;
+        let y = (b / p.blocks) % p.height;
+        let n = b / (p.blocks * p.height);
+        let x0 = xb * 4u;
+        // slot s = pixel * 4 + j: this lane loads slots lane and lane + 8
+        let lo = grad_at(n, y, x0 + lane / 4u, kb, lane % 4u);
+        let hi = grad_at(n, y, x0 + 2u + lane / 4u, kb, lane % 4u);
+        let plane = n * p.src_channels + c;
+        let sy = i32(y + ky) - 1;
+        let xi = i32(x0);
+        let r0 = at(plane, sy, xi - 1);
+        let r1 = at(plane, sy, xi);
+        let r2 = at(plane, sy, xi + 1);
+        let r3 = at(plane, sy, xi + 2);
+        let r4 = at(plane, sy, xi + 3);
+        let r5 = at(plane, sy, xi + 4);
+        // pixel 0 (slots 0..3 of lo) meets taps kx = 0, 1, 2 at r0, r1, r2; and so on
+        var g0 = subgroupShuffle(lo, 0u);
+        var g1 = subgroupShuffle(lo, 1u);
+        var g2 = subgroupShuffle(lo, 2u);
+        var g3 = subgroupShuffle(lo, 3u);
+        a00 = fma(vec4(r0), g0, a00); a01 = fma(vec4(r0), g1, a01); a02 = fma(vec4(r0), g2, a02); a03 = fma(vec4(r0), g3, a03);
+        a10 = fma(vec4(r1), g0, a10); a11 = fma(vec4(r1), g1, a11); a12 = fma(vec4(r1), g2, a12); a13 = fma(vec4(r1), g3, a13);
+        a20 = fma(vec4(r2), g0, a20); a21 = fma(vec4(r2), g1, a21); a22 = fma(vec4(r2), g2, a22); a23 = fma(vec4(r2), g3, a23);
+        g0 = subgroupShuffle(lo, 4u);
+        g1 = subgroupShuffle(lo, 5u);
+        g2 = subgroupShuffle(lo, 6u);
+        g3 = subgroupShuffle(lo, 7u);
+        a00 = fma(vec4(r1), g0, a00); a01 = fma(vec4(r1), g1, a01); a02 = fma(vec4(r1), g2, a02); a03 = fma(vec4(r1), g3, a03);
+        a10 = fma(vec4(r2), g0, a10); a11 = fma(vec4(r2), g1, a11); a12 = fma(vec4(r2), g2, a12); a13 = fma(vec4(r2), g3, a13);
+        a20 = fma(vec4(r3), g0, a20); a21 = fma(vec4(r3), g1, a21); a22 = fma(vec4(r3), g2, a22); a23 = fma(vec4(r3), g3, a23);
+        g0 = subgroupShuffle(hi, 0u);
+        g1 = subgroupShuffle(hi, 1u);
+        g2 = subgroupShuffle(hi, 2u);
+        g3 = subgroupShuffle(hi, 3u);
+        a00 = fma(vec4(r2), g0, a00); a01 = fma(vec4(r2), g1, a01); a02 = fma(vec4(r2), g2, a02); a03 = fma(vec4(r2), g3, a03);
+        a10 = fma(vec4(r3), g0, a10); a11 = fma(vec4(r3), g1, a11); a12 = fma(vec4(r3), g2, a12); a13 = fma(vec4(r3), g3, a13);
+        a20 = fma(vec4(r4), g0, a20); a21 = fma(vec4(r4), g1, a21); a22 = fma(vec4(r4), g2, a22); a23 = fma(vec4(r4), g3, a23);
+        g0 = subgroupShuffle(hi, 4u);
+        g1 = subgroupShuffle(hi, 5u);
+        g2 = subgroupShuffle(hi, 6u);
+        g3 = subgroupShuffle(hi, 7u);
+        a00 = fma(vec4(r3), g0, a00); a01 = fma(vec4(r3), g1, a01); a02 = fma(vec4(r3), g2, a02); a03 = fma(vec4(r3), g3, a03);
+        a10 = fma(vec4(r4), g0, a10); a11 = fma(vec4(r4), g1, a11); a12 = fma(vec4(r4), g2, a12); a13 = fma(vec4(r4), g3, a13);
+        a20 = fma(vec4(r5), g0, a20); a21 = fma(vec4(r5), g1, a21); a22 = fma(vec4(r5), g2, a22); a23 = fma(vec4(r5), g3, a23);
+    }
+    if t >= triples {
+        return;
+    }
+    let col0 = kb * 16u;
+    store_taps(t, 0u, col0, split, array(a00, a01, a02, a03));
+    store_taps(t, 1u, col0, split, array(a10, a11, a12, a13));
+    store_taps(t, 2u, col0, split, array(a20, a21, a22, a23));
 }

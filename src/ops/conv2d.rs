@@ -341,6 +341,9 @@ pub fn conv2d_weight_grad(x: &Tensor, grad_out: &Tensor, g: &ConvGeometry) -> Re
     check_grad(op, grad_out, [g.n, g.k, g.oh, g.ow])?;
     check_grad(op, x, [g.n, g.c, g.h, g.w])?;
     x.gpu().count_flops(g.flops());
+    if x.gpu().subgroup8() && conv3x3_rows::applies(g) {
+        return conv3x3_rows::weight_grad(x, grad_out, g);
+    }
     if x.gpu().subgroup8() {
         return conv2d_subgroup::weight_grad(x, grad_out, g);
     }

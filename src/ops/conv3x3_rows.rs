@@ -1,8 +1,9 @@
-//! 3x3, stride-1, padding-1 convolutions on the row-segment kernel of
-//! `conv3x3_rows.wgsl` (8-lane subgroups), forward and input gradient.
+//! 3x3, stride-1, padding-1 convolutions on the row-segment kernels of
+//! `conv3x3_rows.wgsl` (8-lane subgroups): forward, input gradient and weight
+//! gradient.
 
 use crate::error::Result;
-use crate::ops::conv2d::{ConvGeometry, ConvSpec, Side};
+use crate::ops::conv2d::{sum_splits, ConvGeometry, ConvSpec, Side};
 use crate::ops::{dim, launch, per_element};
 use crate::shaders;
 use crate::tensor::{DType, Tensor};
@@ -18,6 +19,7 @@ struct Params {
     blocks: u32,
     has_bias: u32,
     pack_mode: u32,
+    split_len: u32,
 }
 
 /// Output pixels per lane along a row, and output channels per lane.
@@ -56,6 +58,7 @@ pub(crate) fn gather(
         blocks: dim(op, blocks)?,
         has_bias: bias.is_some() as u32,
         pack_mode: (side == Side::InputGrad) as u32,
+        split_len: 0,
     };
     let col_blocks = dst_channels.div_ceil(COLS);
     let packed_len = col_blocks * src_channels * 3 * SLOTS * 4;
@@ -82,4 +85,53 @@ pub(crate) fn gather(
         groups,
     )?;
     Ok(out)
+}
+
+/// dW [k, c, 3, 3] = sum over output pixels of dY x the input at each tap.
+pub(crate) fn weight_grad(x: &Tensor, grad_out: &Tensor, g: &ConvGeometry) -> Result<Tensor> {
+    let op = "conv2d_weight_grad";
+    let gpu = x.gpu();
+    let blocks_per_row = g.w.div_ceil(PIX);
+    let blocks = g.n * g.h * blocks_per_row;
+    let col_blocks = g.k.div_ceil(COLS);
+    // enough busy lanes for the device; splits long enough to amortise the partial sums
+    let lanes = 3 * g.c * col_blocks;
+    let splits = (8192 / lanes.max(1)).clamp(1, blocks.div_ceil(64).max(1));
+    let split_len = blocks.div_ceil(splits);
+    let splits = blocks.div_ceil(split_len);
+    let params = Params {
+        src_channels: dim(op, g.c)?,
+        dst_channels: dim(op, g.k)?,
+        height: dim(op, g.h)?,
+        width: dim(op, g.w)?,
+        batch: dim(op, g.n)?,
+        blocks: dim(op, blocks_per_row)?,
+        split_len: dim(op, split_len)?,
+        ..Params::default()
+    };
+    let padded = g.n * g.h * g.w * col_blocks * COLS;
+    let channels_last = Tensor::empty(gpu, op, &[padded], DType::F32)?;
+    launch(
+        gpu,
+        &shaders::CONV3X3_ROWS,
+        "channels_last",
+        &params,
+        &[grad_out, grad_out, grad_out, &channels_last],
+        per_element(gpu, padded)?,
+    )?;
+    let partial = Tensor::empty(gpu, op, &[splits, g.k, g.c * 9], DType::F32)?;
+    let groups = [
+        dim(op, (3 * g.c).div_ceil(WORKGROUP))?,
+        dim(op, col_blocks)?,
+        dim(op, splits)?,
+    ];
+    launch(
+        gpu,
+        &shaders::CONV3X3_ROWS,
+        "weight_grad",
+        &params,
+        &[x, x, x, &partial, &channels_last],
+        groups,
+    )?;
+    sum_splits(&partial, g)
 }
