@@ -80,13 +80,17 @@ fn total_loss(model: &Rope, input: &NetworkInput, targets: &[ImageTargets]) -> f
     })
 }
 
-/// Directional derivatives of the total loss along a random unit direction
-/// per parameter tensor, by central differences, within 3%. Heads: a step of
-/// 1% of the tensor's norm (at least 1e-3). Backbone: its batch norms over
-/// two small images make the loss strongly curved in these weights (at a 1%
-/// step the quotient is off by up to 2x), so the step is 0.03% of the norm,
-/// where a step sweep shows the quotient converged to within 0.1-1.5% of the
-/// analytic value and still above the f32 noise of the loss; and the
+/// Directional derivatives of the total loss per parameter tensor, by central
+/// differences, within 3%. The direction is the unit sum of the analytic
+/// gradient's direction and a random one: along a random direction alone the
+/// derivative shrinks with the square root of the tensor's size (48x for a
+/// 16x16x3x3 weight), and for the backbone's early weights the loss then
+/// moves by a few f32 ulps only (a 14% miss on 2026-12-15 was that noise; a
+/// step sweep showed no step where the quotient was both above the noise and
+/// below the curvature). Steps: heads 0.3% of the tensor's norm (at least
+/// 1e-3); backbone 0.01%, its batch norms over two small images making the
+/// loss strongly curved in these weights; a step sweep shows the quotient
+/// within 0.5% (backbone) and 2% (heads) of the analytic value there. The
 /// backbone is 16 channels wide (the tiny config's 4 leave too little
 /// averaging for that).
 #[test]
@@ -130,17 +134,28 @@ fn whole_model_gradients_match_finite_differences_in_every_part() {
             .unwrap_or_else(|| panic!("no parameter {name}"));
         let theta = p.value().to_vec().unwrap();
         let grad = p.grad().as_ref().expect("a gradient").to_vec().unwrap();
-        let mut d: Vec<f32> = theta
-            .iter()
-            .map(|_| rand::Rng::gen_range(&mut dir_rng, -1.0..1.0))
-            .collect();
-        let norm = d.iter().map(|v| v * v).sum::<f32>().sqrt();
-        d.iter_mut().for_each(|v| *v /= norm);
+        let unit = |v: Vec<f32>| {
+            let norm = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+            v.into_iter().map(|x| x / norm).collect::<Vec<f32>>()
+        };
+        let random = unit(
+            theta
+                .iter()
+                .map(|_| rand::Rng::gen_range(&mut dir_rng, -1.0..1.0))
+                .collect(),
+        );
+        let d = unit(
+            unit(grad.clone())
+                .iter()
+                .zip(&random)
+                .map(|(g, r)| g + r)
+                .collect(),
+        );
         let theta_norm = theta.iter().map(|v| v * v).sum::<f32>().sqrt();
         let eps = if name.starts_with("backbone.") {
-            3e-4 * theta_norm
+            1e-4 * theta_norm
         } else {
-            (1e-2 * theta_norm).max(1e-3)
+            (3e-3 * theta_norm).max(1e-3)
         };
         let at = |s: f32| {
             let moved: Vec<f32> = theta.iter().zip(&d).map(|(t, d)| t + s * d).collect();
