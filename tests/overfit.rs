@@ -2,7 +2,7 @@
 //! 300 steps: every loss part must fall by a large factor (3x) and inference
 //! must detect every image. The images are 320 x 240 (the cpu config's
 //! network resolution, with the camera scaled to match) and go in unscaled,
-//! to keep the test within CI time (about 14 minutes on 2 cores).
+//! to keep the test within CI time (7 to 14 minutes on 2 cores).
 //!
 //! The landmark error reached is printed, not asserted: the target
 //! of 3 px is not met yet (5.8 px measured on 2026-12-14: the heads' JSD is
