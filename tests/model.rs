@@ -81,18 +81,16 @@ fn total_loss(model: &Rope, input: &NetworkInput, targets: &[ImageTargets]) -> f
 }
 
 /// Directional derivatives of the total loss per parameter tensor, by central
-/// differences, within 3%. The direction is the unit sum of the analytic
-/// gradient's direction and a random one: along a random direction alone the
-/// derivative shrinks with the square root of the tensor's size (48x for a
-/// 16x16x3x3 weight), and for the backbone's early weights the loss then
-/// moves by a few f32 ulps only (a 14% miss on 2026-12-15 was that noise; a
-/// step sweep showed no step where the quotient was both above the noise and
-/// below the curvature). Steps: heads 0.3% of the tensor's norm (at least
-/// 1e-3); backbone 0.01%, its batch norms over two small images making the
-/// loss strongly curved in these weights; a step sweep shows the quotient
-/// within 0.5% (backbone) and 2% (heads) of the analytic value there. The
-/// backbone is 16 channels wide (the tiny config's 4 leave too little
-/// averaging for that).
+/// differences, within 3%. Heads: along a random unit direction, a step of 1%
+/// of the tensor's norm (at least 1e-3). Backbone: along a random direction
+/// alone the derivative shrinks with the square root of the tensor's size
+/// (48x for a 16x16x3x3 weight) and the loss moves by a few f32 ulps only (a
+/// 14% miss on 2026-12-15 was that noise: a step sweep showed no step both
+/// above the noise and below the curvature of its batch norms over two small
+/// images), so the direction is the unit sum of the analytic gradient's
+/// direction and a random one, and the step 0.01% of the norm, where a sweep
+/// shows the quotient within 0.5% of the analytic value. The backbone is 16
+/// channels wide (the tiny config's 4 leave too little averaging for that).
 #[test]
 fn whole_model_gradients_match_finite_differences_in_every_part() {
     let gpu = Gpu::shared().unwrap();
@@ -144,18 +142,23 @@ fn whole_model_gradients_match_finite_differences_in_every_part() {
                 .map(|_| rand::Rng::gen_range(&mut dir_rng, -1.0..1.0))
                 .collect(),
         );
-        let d = unit(
-            unit(grad.clone())
-                .iter()
-                .zip(&random)
-                .map(|(g, r)| g + r)
-                .collect(),
-        );
+        let backbone = name.starts_with("backbone.");
+        let d = if backbone {
+            unit(
+                unit(grad.clone())
+                    .iter()
+                    .zip(&random)
+                    .map(|(g, r)| g + r)
+                    .collect(),
+            )
+        } else {
+            random
+        };
         let theta_norm = theta.iter().map(|v| v * v).sum::<f32>().sqrt();
-        let eps = if name.starts_with("backbone.") {
+        let eps = if backbone {
             1e-4 * theta_norm
         } else {
-            (3e-3 * theta_norm).max(1e-3)
+            (1e-2 * theta_norm).max(1e-3)
         };
         let at = |s: f32| {
             let moved: Vec<f32> = theta.iter().zip(&d).map(|(t, d)| t + s * d).collect();

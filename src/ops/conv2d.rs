@@ -372,6 +372,14 @@ pub fn conv2d_weight_grad(x: &Tensor, grad_out: &Tensor, g: &ConvGeometry) -> Re
     sum_splits(&partial, g)
 }
 
+/// Items per split of a weight gradient's reduction over `items` (pixels or
+/// pixel blocks): enough splits that `lanes` busy lanes per split fill the
+/// device, none shorter than `min_items`, a multiple of `multiple` long.
+pub(crate) fn split_len(lanes: usize, items: usize, min_items: usize, multiple: usize) -> usize {
+    let splits = (8192 / lanes.max(1)).clamp(1, items.div_ceil(min_items).max(1));
+    items.div_ceil(splits).next_multiple_of(multiple)
+}
+
 /// Adds the [splits, k, c * kh * kw] partial weight gradients into [k, c, kh, kw].
 pub(crate) fn sum_splits(partial: &Tensor, g: &ConvGeometry) -> Result<Tensor> {
     let op = "conv2d_weight_grad";

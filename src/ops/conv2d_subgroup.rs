@@ -10,7 +10,7 @@
 //! as s_y * s_x dispatches with no wasted taps.
 
 use crate::error::Result;
-use crate::ops::conv2d::{sum_splits, ConvGeometry, Side};
+use crate::ops::conv2d::{split_len, sum_splits, ConvGeometry, Side};
 use crate::ops::{dim, launch, per_element};
 use crate::shaders;
 use crate::tensor::{DType, Tensor};
@@ -246,8 +246,7 @@ pub(crate) fn weight_grad(x: &Tensor, grad_out: &Tensor, g: &ConvGeometry) -> Re
     let k_blocks = g.k.div_ceil(COLS);
     // enough busy lanes for the device; splits long enough to amortise the partial sums
     let lanes = g.c * g.kh * g.kw * k_blocks / PIX;
-    let splits = (8192 / lanes.max(1)).clamp(1, pixels.div_ceil(512).max(1));
-    let split_len = pixels.div_ceil(splits).next_multiple_of(LANES);
+    let split_len = split_len(lanes, pixels, 512, LANES);
     let splits = pixels.div_ceil(split_len);
     let params = Params {
         rows: dim(op, rows)?,

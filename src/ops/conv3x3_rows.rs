@@ -3,7 +3,7 @@
 //! gradient.
 
 use crate::error::Result;
-use crate::ops::conv2d::{sum_splits, ConvGeometry, ConvSpec, Side};
+use crate::ops::conv2d::{split_len, sum_splits, ConvGeometry, ConvSpec, Side};
 use crate::ops::{dim, launch, per_element};
 use crate::shaders;
 use crate::tensor::{DType, Tensor};
@@ -94,10 +94,7 @@ pub(crate) fn weight_grad(x: &Tensor, grad_out: &Tensor, g: &ConvGeometry) -> Re
     let blocks_per_row = g.w.div_ceil(PIX);
     let blocks = g.n * g.h * blocks_per_row;
     let col_blocks = g.k.div_ceil(COLS);
-    // enough busy lanes for the device; splits long enough to amortise the partial sums
-    let lanes = 3 * g.c * col_blocks;
-    let splits = (8192 / lanes.max(1)).clamp(1, blocks.div_ceil(64).max(1));
-    let split_len = blocks.div_ceil(splits);
+    let split_len = split_len(3 * g.c * col_blocks, blocks, 64, 1);
     let splits = blocks.div_ceil(split_len);
     let params = Params {
         src_channels: dim(op, g.c)?,

@@ -46,6 +46,14 @@ fn same_shape<'a>(op: &'static str, x: &Tensor, y: &'a Tensor) -> Result<&'a Ten
     Ok(y)
 }
 
+/// `mean` when it has one value per channel of the view.
+fn per_channel<'a>(op: &'static str, mean: &'a Tensor, view: [usize; 3]) -> Result<&'a Tensor> {
+    if mean.shape() != [view[1]] {
+        return shape_err(op, format!("mean {:?} for {view:?}", mean.shape()));
+    }
+    Ok(mean)
+}
+
 fn reduce(
     op: &'static str,
     x: &Tensor,
@@ -58,23 +66,11 @@ fn reduce(
     let gpu = x.gpu();
     let (mode, y, m) = match term {
         Term::Value => (0, x, x),
-        Term::SquaredDeviation(mean) => {
-            if mean.shape() != [view[1]] {
-                return shape_err(op, format!("mean {:?} for {view:?}", mean.shape()));
-            }
-            (1, x, mean)
-        }
+        Term::SquaredDeviation(mean) => (1, x, per_channel(op, mean, view)?),
         Term::Product(y) => (2, same_shape(op, x, y)?, x),
-        Term::CenteredProduct(y, mean) | Term::ValueAndCenteredProduct(y, mean) => {
-            if mean.shape() != [view[1]] {
-                return shape_err(op, format!("mean {:?} for {view:?}", mean.shape()));
-            }
-            let mode = if matches!(term, Term::CenteredProduct(..)) {
-                3
-            } else {
-                4
-            };
-            (mode, same_shape(op, x, y)?, mean)
+        Term::CenteredProduct(y, mean) => (3, same_shape(op, x, y)?, per_channel(op, mean, view)?),
+        Term::ValueAndCenteredProduct(y, mean) => {
+            (4, same_shape(op, x, y)?, per_channel(op, mean, view)?)
         }
     };
     let params = Params {

@@ -89,6 +89,17 @@ pub const LOG_FILE: &str = "train_log.jsonl";
 /// fractions of the run.
 const MILESTONES: [f64; 3] = [0.3, 0.6, 0.85];
 
+/// `model`, read from `path`, when its config is the run's.
+fn same_config(model: Rope, opts: &TrainOptions, path: &Path) -> Result<Rope> {
+    if model.config != opts.config {
+        return Err(Error::Training(format!(
+            "{}: the file's config differs from --config (and --variant)",
+            path.display()
+        )));
+    }
+    Ok(model)
+}
+
 /// The schedule of a run of `steps` steps with `per_epoch` batches per epoch.
 fn schedule(lr: f32, steps: usize, per_epoch: usize) -> LrSchedule {
     let epochs = steps as f64 / per_epoch as f64;
@@ -157,22 +168,9 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
     let mut pretrained = None;
     let (model, start) = if opts.resume && checkpoint_path.exists() {
         let (model, step, _) = load_checkpoint(gpu, &checkpoint_path, &mut adam)?;
-        if model.config != opts.config {
-            return Err(Error::Training(format!(
-                "{}: the checkpoint's config differs from --config",
-                checkpoint_path.display()
-            )));
-        }
-        (model, step)
+        (same_config(model, opts, &checkpoint_path)?, step)
     } else if let Some(path) = &opts.init_weights {
-        let (model, _) = Rope::load(gpu, path)?;
-        if model.config != opts.config {
-            return Err(Error::Training(format!(
-                "{}: these weights' config differs from --config (and --variant)",
-                path.display()
-            )));
-        }
-        (model, 0)
+        (same_config(Rope::load(gpu, path)?.0, opts, path)?, 0)
     } else {
         let model = Rope::new(gpu, &opts.config, opts.seed)?;
         if let Some(path) = &opts.pretrained_backbone {
