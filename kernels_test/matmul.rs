@@ -13,12 +13,17 @@ fn reference(a: &[f64], b: &[f64], m: usize, k: usize, n: usize, ta: bool, tb: b
         .collect()
 }
 
-const SIZES: [(usize, usize, usize); 5] = [
+// (m, k, n): the subgroup kernel takes operands untouched where k is a
+// multiple of 32 and n of 8 (no transposes), packs them otherwise; 70 x 136
+// outputs span several 64 x 64 workgroup tiles both ways.
+const SIZES: [(usize, usize, usize); 7] = [
     (1, 1, 1),
     (7, 5, 3),
     (33, 17, 65),
     (64, 128, 32),
     (5, 300, 9),
+    (70, 64, 136),
+    (129, 33, 8),
 ];
 
 #[test]

@@ -42,6 +42,7 @@ shaders! {
     REDUCE = "reduce";
     CHANNELS = "channels";
     MATMUL = "matmul";
+    MATMUL_SUBGROUP = "matmul_subgroup", true;
     CONV2D = "conv2d";
     CONV2D_SUBGROUP = "conv2d_subgroup", true;
     CONV3X3_ROWS = "conv3x3_rows", true;

@@ -222,42 +222,6 @@ fn gather(
     portable_gather(src, weight, bias, params, pack_mode, out_shape)
 }
 
-/// op(a) b as a 1x1 convolution on the subgroup kernels, or None where the
-/// adapter has none (the portable matmul kernel is the better fallback there).
-pub(crate) fn subgroup_matmul(
-    a: &Tensor,
-    b: &Tensor,
-    bias: Option<&Tensor>,
-) -> Result<Option<Tensor>> {
-    if !a.gpu().subgroup8() {
-        return Ok(None);
-    }
-    let ([m, k], [_, n]) = ([a.shape()[0], a.shape()[1]], [b.shape()[0], b.shape()[1]]);
-    // dx[m, c] = sum_k dy[m, k] w[k, c]: the input gradient of a 1x1 conv
-    let g = ConvGeometry {
-        n: m,
-        c: n,
-        h: 1,
-        w: 1,
-        k,
-        kh: 1,
-        kw: 1,
-        oh: 1,
-        ow: 1,
-        spec: ConvSpec::new(1, 0),
-    };
-    a.gpu().count_flops(g.flops());
-    let y = conv2d_subgroup::gather(
-        &a.reshape(&[m, k, 1, 1])?,
-        &b.reshape(&[k, n, 1, 1])?,
-        bias,
-        &g,
-        Side::InputGrad,
-        [m, n, 1, 1],
-    )?;
-    Ok(Some(y.reshape(&[m, n])?))
-}
-
 /// The portable gather: packs the weight as the B matrix and runs the GEMM.
 fn portable_gather(
     src: &Tensor,

@@ -2,7 +2,7 @@
 //! batched 2-D transpose.
 
 use crate::error::{shape_err, Result};
-use crate::ops::conv2d::subgroup_matmul;
+use crate::ops::matmul_subgroup;
 use crate::ops::{dim, launch, per_element};
 use crate::shaders;
 use crate::tensor::{DType, Tensor};
@@ -87,6 +87,9 @@ pub fn matmul(
             return shape_err(op, format!("bias {:?} should be [{n}]", bias.shape()));
         }
     }
+    if a.gpu().subgroup8() {
+        return matmul_subgroup::matmul(a, b, [transpose_a, transpose_b], [m, k, n], bias);
+    }
     let a = if transpose_a {
         transpose(a)?
     } else {
@@ -97,9 +100,6 @@ pub fn matmul(
     } else {
         b.clone()
     };
-    if let Some(c) = subgroup_matmul(&a, &b, bias)? {
-        return Ok(c);
-    }
     let gpu = a.gpu();
     gpu.count_flops(2 * (m * n * k) as u64);
     let out = Tensor::empty(gpu, op, &[m, n], DType::F32)?;

@@ -12,6 +12,7 @@ pub mod det_loss;
 pub mod elementwise;
 pub mod jsd;
 pub mod matmul;
+mod matmul_subgroup;
 pub mod optim;
 pub mod reduce;
 pub mod resize;
