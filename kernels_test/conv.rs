@@ -197,8 +197,10 @@ fn cases() -> Vec<Case> {
             k: 20,
             ..base
         },
-        // 3x3 stride 1 padding 1 (the row-segment kernel): whole 4-pixel
-        // blocks, three 16-channel blocks, and a row narrower than a block
+        // 3x3 stride 1 padding 1 (the row-segment kernels; more than 16
+        // output channels take 8-pixel, 32-channel lanes): whole 4-pixel
+        // blocks, three 16-channel and two 32-channel blocks, a row narrower
+        // than a block, and whole 8-pixel blocks over more than one workgroup
         Case {
             n: 3,
             c: 17,
@@ -213,6 +215,14 @@ fn cases() -> Vec<Case> {
             h: 1,
             w: 3,
             k: 1,
+            ..base
+        },
+        Case {
+            n: 2,
+            c: 5,
+            h: 20,
+            w: 16,
+            k: 40,
             ..base
         },
     ]

@@ -24,6 +24,8 @@ struct Params {
     has_bias: u32,
     // pack: 0 forward (weight [dst, src, 3, 3]); 1 input gradient (weight [src, dst, 3, 3], flipped)
     pack_mode: u32,
+    // output channels per lane: 16 (forward) or 32 (forward_wide)
+    block_cols: u32,
     // weight_grad: 4-pixel blocks per split of the pixels
     split_len: u32,
 }
@@ -31,8 +33,9 @@ struct Params {
 @group(0) @binding(0) var<uniform> p: Params;
 // forward: the image; pack: the weight
 @group(0) @binding(1) var<storage, read> src: array<f32>;
-// packed weights: [dst block of 16][src channel][kernel row][slot 0..15] vec4,
-// slot = kx * 4 + (columns 4j..4j+3), slots 12..15 zero
+// packed weights: [dst block][src channel][kernel row][slot] vec4, slot = kx *
+// block_cols / 4 + j for the block's columns 4j..4j+3; forward: 16 columns,
+// slots 12..15 zero; forward_wide: 32 columns, 24 slots
 @group(0) @binding(2) var<storage, read> mat: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
 // forward: the output; pack: the packed weights; channels_last: the output
@@ -42,19 +45,25 @@ struct Params {
 // weight_grad: the output of channels_last, four channels at a time
 @group(0) @binding(5) var<storage, read> grad4: array<vec4<f32>>;
 
+// a block's row of packed weights: 3 taps x its columns, rounded up to 8 vec4
+fn packed_row() -> u32 {
+    return (3u * p.block_cols + 31u) / 32u * 32u;
+}
+
 @compute @workgroup_size(256)
 fn pack(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = gid.x + gid.y * groups.x * 256u;
-    let blocks = (p.dst_channels + 15u) / 16u;
-    if i >= blocks * p.src_channels * 3u * 64u {
+    let row = packed_row();
+    let blocks = (p.dst_channels + p.block_cols - 1u) / p.block_cols;
+    if i >= blocks * p.src_channels * 3u * row {
         return;
     }
-    let e = i % 64u;
-    let ky = (i / 64u) % 3u;
-    let c = (i / 192u) % p.src_channels;
-    let kb = i / (192u * p.src_channels);
-    let kx = e / 16u;
-    let col = kb * 16u + e % 16u;
+    let e = i % row;
+    let ky = (i / row) % 3u;
+    let c = (i / (3u * row)) % p.src_channels;
+    let kb = i / (3u * row * p.src_channels);
+    let kx = e / p.block_cols;
+    let col = kb * p.block_cols + e % p.block_cols;
     var v = 0.0;
     if kx < 3u && col < p.dst_channels {
         if p.pack_mode == 0u {
@@ -155,6 +164,92 @@ fn forward(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wg: 
     store(n, y, x + 1u, col0, array(a10, a11, a12, a13));
     store(n, y, x + 2u, col0, array(a20, a21, a22, a23));
     store(n, y, x + 3u, col0, array(a30, a31, a32, a33));
+}
+
+// acc[j] += the 3 taps of a kernel row at one pixel: r0..r2 its row segment,
+// w[kx * 8 + j] the weights of columns 4j..4j+3 at tap kx
+fn row_taps(acc: ptr<function, array<vec4<f32>, 8>>, r0: f32, r1: f32, r2: f32, w: array<vec4<f32>, 24>) {
+    (*acc)[0] = fma(vec4(r0), w[0], fma(vec4(r1), w[8], fma(vec4(r2), w[16], (*acc)[0])));
+    (*acc)[1] = fma(vec4(r0), w[1], fma(vec4(r1), w[9], fma(vec4(r2), w[17], (*acc)[1])));
+    (*acc)[2] = fma(vec4(r0), w[2], fma(vec4(r1), w[10], fma(vec4(r2), w[18], (*acc)[2])));
+    (*acc)[3] = fma(vec4(r0), w[3], fma(vec4(r1), w[11], fma(vec4(r2), w[19], (*acc)[3])));
+    (*acc)[4] = fma(vec4(r0), w[4], fma(vec4(r1), w[12], fma(vec4(r2), w[20], (*acc)[4])));
+    (*acc)[5] = fma(vec4(r0), w[5], fma(vec4(r1), w[13], fma(vec4(r2), w[21], (*acc)[5])));
+    (*acc)[6] = fma(vec4(r0), w[6], fma(vec4(r1), w[14], fma(vec4(r2), w[22], (*acc)[6])));
+    (*acc)[7] = fma(vec4(r0), w[7], fma(vec4(r1), w[15], fma(vec4(r2), w[23], (*acc)[7])));
+}
+
+fn store_wide(n: u32, y: u32, x: u32, col0: u32, acc: array<vec4<f32>, 8>) {
+    store(n, y, x, col0, array(acc[0], acc[1], acc[2], acc[3]));
+    store(n, y, x, col0 + 16u, array(acc[4], acc[5], acc[6], acc[7]));
+}
+
+// `forward` with 8 pixels x 32 channels per lane, for convolutions with more
+// than 16 output channels: the 10-value row segment and the 24 weight vec4
+// (three per lane, shuffled) of a (channel, kernel row) feed 4x the
+// multiply-adds of `forward`'s 6 values and 12 vec4.
+@compute @workgroup_size(64)
+fn forward_wide(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>, @builtin(subgroup_invocation_id) lane: u32) {
+    let blocks = p.batch * p.height * p.blocks;
+    let block = (wg.x + wg.y * groups.x) * 64u + li;
+    // lanes past the end compute a copy of the last block: they take part in the shuffles
+    let b = min(block, blocks - 1u);
+    let xb = b % p.blocks;
+    let y = (b / p.blocks) % p.height;
+    let n = b / (p.blocks * p.height);
+    let x0 = i32(xb * 8u);
+    let kb = wg.z;
+    var a0: array<vec4<f32>, 8>; var a1: array<vec4<f32>, 8>; var a2: array<vec4<f32>, 8>; var a3: array<vec4<f32>, 8>;
+    var a4: array<vec4<f32>, 8>; var a5: array<vec4<f32>, 8>; var a6: array<vec4<f32>, 8>; var a7: array<vec4<f32>, 8>;
+    for (var c = 0u; c < p.src_channels; c++) {
+        let plane = n * p.src_channels + c;
+        for (var ky = 0u; ky < 3u; ky++) {
+            let slots = ((kb * p.src_channels + c) * 3u + ky) * 24u;
+            let l0 = mat[slots + lane];
+            let l1 = mat[slots + 8u + lane];
+            let l2 = mat[slots + 16u + lane];
+            let w = array(
+                subgroupShuffle(l0, 0u), subgroupShuffle(l0, 1u), subgroupShuffle(l0, 2u), subgroupShuffle(l0, 3u),
+                subgroupShuffle(l0, 4u), subgroupShuffle(l0, 5u), subgroupShuffle(l0, 6u), subgroupShuffle(l0, 7u),
+                subgroupShuffle(l1, 0u), subgroupShuffle(l1, 1u), subgroupShuffle(l1, 2u), subgroupShuffle(l1, 3u),
+                subgroupShuffle(l1, 4u), subgroupShuffle(l1, 5u), subgroupShuffle(l1, 6u), subgroupShuffle(l1, 7u),
+                subgroupShuffle(l2, 0u), subgroupShuffle(l2, 1u), subgroupShuffle(l2, 2u), subgroupShuffle(l2, 3u),
+                subgroupShuffle(l2, 4u), subgroupShuffle(l2, 5u), subgroupShuffle(l2, 6u), subgroupShuffle(l2, 7u),
+            );
+            let sy = i32(y + ky) - 1;
+            let r0 = at(plane, sy, x0 - 1);
+            let r1 = at(plane, sy, x0);
+            let r2 = at(plane, sy, x0 + 1);
+            let r3 = at(plane, sy, x0 + 2);
+            let r4 = at(plane, sy, x0 + 3);
+            let r5 = at(plane, sy, x0 + 4);
+            let r6 = at(plane, sy, x0 + 5);
+            let r7 = at(plane, sy, x0 + 6);
+            let r8 = at(plane, sy, x0 + 7);
+            let r9 = at(plane, sy, x0 + 8);
+            row_taps(&a0, r0, r1, r2, w);
+            row_taps(&a1, r1, r2, r3, w);
+            row_taps(&a2, r2, r3, r4, w);
+            row_taps(&a3, r3, r4, r5, w);
+            row_taps(&a4, r4, r5, r6, w);
+            row_taps(&a5, r5, r6, r7, w);
+            row_taps(&a6, r6, r7, r8, w);
+            row_taps(&a7, r7, r8, r9, w);
+        }
+    }
+    if block >= blocks {
+        return;
+    }
+    let col0 = kb * 32u;
+    let x = u32(x0);
+    store_wide(n, y, x, col0, a0);
+    store_wide(n, y, x + 1u, col0, a1);
+    store_wide(n, y, x + 2u, col0, a2);
+    store_wide(n, y, x + 3u, col0, a3);
+    store_wide(n, y, x + 4u, col0, a4);
+    store_wide(n, y, x + 5u, col0, a5);
+    store_wide(n, y, x + 6u, col0, a6);
+    store_wide(n, y, x + 7u, col0, a7);
 }
 
 fn padded_dst() -> u32 {

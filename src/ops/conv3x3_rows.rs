@@ -19,15 +19,18 @@ struct Params {
     blocks: u32,
     has_bias: u32,
     pack_mode: u32,
+    block_cols: u32,
     split_len: u32,
 }
 
-/// Output pixels per lane along a row, and output channels per lane.
+/// Output pixels per lane along a row, and output channels per lane, of
+/// `forward` and `weight_grad`.
 const PIX: usize = 4;
 const COLS: usize = 16;
+/// The same of `forward_wide`, for more than `COLS` output channels.
+const WIDE_PIX: usize = 8;
+const WIDE_COLS: usize = 32;
 const WORKGROUP: usize = 64;
-/// vec4 slots of packed weights per (16-column block, source channel, kernel row).
-const SLOTS: usize = 16;
 
 /// Whether the geometry is one this kernel runs (both of its sides are).
 pub(crate) fn applies(g: &ConvGeometry) -> bool {
@@ -48,7 +51,11 @@ pub(crate) fn gather(
         Side::Forward => (g.c, g.k),
         Side::InputGrad => (g.k, g.c),
     };
-    let blocks = g.w.div_ceil(PIX);
+    let (entry, pix, cols) = match dst_channels > COLS {
+        false => ("forward", PIX, COLS),
+        true => ("forward_wide", WIDE_PIX, WIDE_COLS),
+    };
+    let blocks = g.w.div_ceil(pix);
     let params = Params {
         src_channels: dim(op, src_channels)?,
         dst_channels: dim(op, dst_channels)?,
@@ -58,10 +65,12 @@ pub(crate) fn gather(
         blocks: dim(op, blocks)?,
         has_bias: bias.is_some() as u32,
         pack_mode: (side == Side::InputGrad) as u32,
+        block_cols: dim(op, cols)?,
         split_len: 0,
     };
-    let col_blocks = dst_channels.div_ceil(COLS);
-    let packed_len = col_blocks * src_channels * 3 * SLOTS * 4;
+    let col_blocks = dst_channels.div_ceil(cols);
+    // each (block, channel, kernel row): 3 taps x `cols`, rounded up to 8 vec4
+    let packed_len = col_blocks * src_channels * 3 * (3 * cols).next_multiple_of(32);
     let packed = Tensor::empty(gpu, op, &[packed_len], DType::F32)?;
     let t = [weight, weight, weight, &packed];
     launch(
@@ -79,7 +88,7 @@ pub(crate) fn gather(
     launch(
         gpu,
         &shaders::CONV3X3_ROWS,
-        "forward",
+        entry,
         &params,
         &[src, &packed, bias, &out],
         groups,
