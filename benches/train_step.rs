@@ -4,7 +4,9 @@
 //! gradients) and the GFLOP/s they make. With ROPE_BENCH_FAITHFUL=1 it also
 //! runs one step of the faithful config (1 + 1 images) once and reports its
 //! FLOPs, time and device memory. With ROPE_PROFILE=1 it prints the time per
-//! kernel of one step instead of timing steps (profiling serialises the device).
+//! kernel of one step instead of timing steps (profiling serialises the device),
+//! and the GFLOP/s the GEMM-shaped kernels reach alone, against which the
+//! timed step's GFLOP/s is judged.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -27,6 +29,15 @@ use rope_gpu::ops::optim::AdamConfig;
 use rope_gpu::Gpu;
 
 mod common;
+
+/// The kernel families that do the FLOPs `Gpu::flops` counts.
+const GEMM_SHADERS: [&str; 5] = [
+    "conv2d",
+    "conv2d_subgroup",
+    "conv3x3_rows",
+    "matmul",
+    "matmul_subgroup",
+];
 
 /// `clean` rendered samples followed by their OBA copies.
 fn batch(gpu: &Gpu, clean: usize) -> Vec<Sample> {
@@ -109,9 +120,28 @@ fn main() {
     let model = Rope::new(&gpu, &RopeConfig::cpu(), 0).unwrap();
     report("cpu config", &gpu, &model, &samples);
     if std::env::var_os(PROFILE_ENV).is_some() {
+        // a warm optimiser: its state is zero-filled on its first step only
+        let mut adam = Adam::new(AdamConfig::default());
+        step(&model, &mut adam, &samples, 2);
         gpu.take_profile();
-        step(&model, &mut Adam::new(AdamConfig::default()), &samples, 2);
-        eprintln!("{}", format_profile(&gpu.take_profile()));
+        let flops = gpu.flops();
+        step(&model, &mut adam, &samples, 3);
+        let gflop = (gpu.flops() - flops) as f64 / 1e9;
+        let rows = gpu.take_profile();
+        eprintln!("{}", format_profile(&rows));
+        // the step's FLOPs over the time its GEMM-shaped kernels (with their
+        // packing passes) take alone: what the step would reach with no
+        // other kernel and no overhead between them
+        let gemm: f64 = rows
+            .iter()
+            .filter(|r| GEMM_SHADERS.contains(&r.shader))
+            .map(|r| r.seconds)
+            .sum();
+        eprintln!(
+            "GEMM-shaped kernels alone: {gflop:.1} GFLOP in {:.0} ms = {:.2} GFLOP/s",
+            gemm * 1e3,
+            gflop / gemm
+        );
         return;
     }
     let mut adam = Adam::new(AdamConfig::default());

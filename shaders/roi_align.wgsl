@@ -35,7 +35,8 @@ struct Params {
 @group(0) @binding(2) var<storage, read> boxes: array<f32>;
 @group(0) @binding(3) var<storage, read_write> dst: array<f32>;
 // backward: per RoI, the feature pixels its samples can reach (y0, y1, x0, x1),
-// inclusive; y0 > y1 for none
+// inclusive; y0 > y1 for none; then per image, the RoI indices that can
+// belong to it (first, last + 1, -, -)
 @group(0) @binding(4) var<storage, read_write> footprints: array<vec4<u32>>;
 // backward: per RoI, wy as [pooled_h, height] and then, after all RoIs' wy
 // (rois * pooled_h * height entries), wx as [pooled_w, width]
@@ -220,11 +221,24 @@ fn cells(start: f32, bin_size: f32, grid: u32, pooled: u32, extent: u32) -> vec2
 }
 
 // Pass 1 of the backward: one invocation per RoI, so that the gather only
-// evaluates the geometry of the RoIs that reach its pixel.
+// evaluates the geometry of the RoIs that reach its pixel, then one per image,
+// so that it only walks the span of RoIs that holds the image's (a batch's
+// RoIs come grouped by image).
 @compute @workgroup_size(256)
 fn footprint(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let r = linear_id(gid, groups);
+    if r >= p.rois + p.batch {
+        return;
+    }
     if r >= p.rois {
+        var span = vec2<u32>(p.rois, 0u);
+        for (var k = 0u; k < p.rois; k++) {
+            let q = roi(k);
+            if q.valid && q.image == r - p.rois {
+                span = vec2<u32>(min(span.x, k), k + 1u);
+            }
+        }
+        footprints[r] = vec4<u32>(span, 0u, 0u);
         return;
     }
     let q = roi(r);
@@ -320,7 +334,8 @@ fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     let wx_base = p.rois * p.pooled_h * p.height;
     var acc0 = vec4<f32>(0.0);
     var acc1 = vec4<f32>(0.0);
-    for (var r = 0u; r < p.rois; r++) {
+    let span = footprints[p.rois + image];
+    for (var r = span.x; r < span.y; r++) {
         let f = footprints[r];
         if cy < f.x || cy > f.y || cx < f.z || cx > f.w {
             continue;

@@ -141,15 +141,15 @@ pub fn roi_align_backward(
     }
     let gpu = grad.gpu();
     let out = Tensor::empty(gpu, op, &features, DType::F32)?;
-    let footprints = Tensor::empty(gpu, op, &[rois, 4], DType::U32)?;
     let [n, c, h, w] = features;
+    let footprints = Tensor::empty(gpu, op, &[rois + n, 4], DType::U32)?;
     let [ph, pw] = spec.output;
     let table = rois * (ph * h + pw * w);
     let weights = Tensor::empty(gpu, op, &[table], DType::F32)?;
     let padded = c.next_multiple_of(8);
     let channels_last = Tensor::empty(gpu, op, &[rois * ph * pw * padded], DType::F32)?;
     let tensors = [grad, boxes, &out, &footprints, &weights, &channels_last];
-    dispatch("footprint", &p, &tensors, rois)?;
+    dispatch("footprint", &p, &tensors, rois + n)?;
     dispatch("axis_weights", &p, &tensors, table)?;
     dispatch("channels_last", &p, &tensors, rois * ph * pw * padded)?;
     // one invocation per feature pixel and 8 channels
