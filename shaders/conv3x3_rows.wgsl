@@ -9,9 +9,9 @@
 //
 // The input gradient of such a convolution is one too (weights transposed and
 // flipped, see `pack`), so it runs on the same kernel. The weight gradient
-// (`weight_grad`) turns the roles around: each lane owns one (input channel,
-// kernel row) and its 3 taps x 16 output channels, and the output gradient,
-// laid out channels-last first (`channels_last`), is what the lanes share.
+// (`weight_grad`) turns the roles around: each lane owns one input channel and
+// its 9 taps x 16 output channels, and the output gradient, laid out
+// channels-last first (`channels_last`), is what the lanes share.
 
 struct Params {
     src_channels: u32,
@@ -288,27 +288,55 @@ fn store_taps(t: u32, kx: u32, col0: u32, split: u32, acc: array<vec4<f32>, 4>) 
     }
 }
 
-// Partial dW[k, c, ky, kx] over one split of the 4-pixel blocks: lane t owns
-// (c, ky) = (t / 3, t % 3); all lanes of a subgroup walk the same blocks and
-// share each block's 4 pixels x 16 gradient channels (two vec4 loads a lane).
+// acc[kx * 4 + j] += sum over the block's 4 pixels px of r[px + kx] g[px * 4 + j]:
+// one kernel row's 3 taps x 16 output channels, r its 6-value row segment
+fn grad_taps(acc: ptr<function, array<vec4<f32>, 12>>, r: array<f32, 6>, g: array<vec4<f32>, 16>) {
+    (*acc)[0] = fma(vec4(r[0]), g[0], fma(vec4(r[1]), g[4], fma(vec4(r[2]), g[8], fma(vec4(r[3]), g[12], (*acc)[0]))));
+    (*acc)[1] = fma(vec4(r[0]), g[1], fma(vec4(r[1]), g[5], fma(vec4(r[2]), g[9], fma(vec4(r[3]), g[13], (*acc)[1]))));
+    (*acc)[2] = fma(vec4(r[0]), g[2], fma(vec4(r[1]), g[6], fma(vec4(r[2]), g[10], fma(vec4(r[3]), g[14], (*acc)[2]))));
+    (*acc)[3] = fma(vec4(r[0]), g[3], fma(vec4(r[1]), g[7], fma(vec4(r[2]), g[11], fma(vec4(r[3]), g[15], (*acc)[3]))));
+    (*acc)[4] = fma(vec4(r[1]), g[0], fma(vec4(r[2]), g[4], fma(vec4(r[3]), g[8], fma(vec4(r[4]), g[12], (*acc)[4]))));
+    (*acc)[5] = fma(vec4(r[1]), g[1], fma(vec4(r[2]), g[5], fma(vec4(r[3]), g[9], fma(vec4(r[4]), g[13], (*acc)[5]))));
+    (*acc)[6] = fma(vec4(r[1]), g[2], fma(vec4(r[2]), g[6], fma(vec4(r[3]), g[10], fma(vec4(r[4]), g[14], (*acc)[6]))));
+    (*acc)[7] = fma(vec4(r[1]), g[3], fma(vec4(r[2]), g[7], fma(vec4(r[3]), g[11], fma(vec4(r[4]), g[15], (*acc)[7]))));
+    (*acc)[8] = fma(vec4(r[2]), g[0], fma(vec4(r[3]), g[4], fma(vec4(r[4]), g[8], fma(vec4(r[5]), g[12], (*acc)[8]))));
+    (*acc)[9] = fma(vec4(r[2]), g[1], fma(vec4(r[3]), g[5], fma(vec4(r[4]), g[9], fma(vec4(r[5]), g[13], (*acc)[9]))));
+    (*acc)[10] = fma(vec4(r[2]), g[2], fma(vec4(r[3]), g[6], fma(vec4(r[4]), g[10], fma(vec4(r[5]), g[14], (*acc)[10]))));
+    (*acc)[11] = fma(vec4(r[2]), g[3], fma(vec4(r[3]), g[7], fma(vec4(r[4]), g[11], fma(vec4(r[5]), g[15], (*acc)[11]))));
+}
+
+// The 6 source values of row sy that a 4-pixel block from x0 meets.
+fn segment(plane: u32, sy: i32, x0: i32) -> array<f32, 6> {
+    return array(at(plane, sy, x0 - 1), at(plane, sy, x0), at(plane, sy, x0 + 1), at(plane, sy, x0 + 2), at(plane, sy, x0 + 3), at(plane, sy, x0 + 4));
+}
+
+fn store_row(c: u32, ky: u32, col0: u32, split: u32, acc: array<vec4<f32>, 12>) {
+    let t = c * 3u + ky;
+    store_taps(t, 0u, col0, split, array(acc[0], acc[1], acc[2], acc[3]));
+    store_taps(t, 1u, col0, split, array(acc[4], acc[5], acc[6], acc[7]));
+    store_taps(t, 2u, col0, split, array(acc[8], acc[9], acc[10], acc[11]));
+}
+
+// Partial dW[k, c, ky, kx] over one split of the 4-pixel blocks: lane c owns
+// input channel c's 9 taps x 16 output channels; all lanes of a subgroup walk
+// the same blocks and share each block's 4 pixels x 16 gradient channels (two
+// vec4 loads a lane, 16 shuffles for 144 vec4 multiply-adds).
 @compute @workgroup_size(64)
 fn weight_grad(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(subgroup_invocation_id) lane: u32) {
-    let triples = p.src_channels * 3u;
     let t = wg.x * 64u + li;
-    // a subgroup with no real (c, ky) has nothing to add (subgroupAll keeps the exit uniform)
-    if subgroupAll(t >= triples) {
+    // a subgroup with no real channel has nothing to add (subgroupAll keeps the exit uniform)
+    if subgroupAll(t >= p.src_channels) {
         return;
     }
-    let c = min(t, triples - 1u) / 3u;
-    let ky = min(t, triples - 1u) % 3u;
+    let c = min(t, p.src_channels - 1u);
     let kb = wg.y;
     let split = wg.z;
     let blocks = p.batch * p.height * p.blocks;
     let start = split * p.split_len;
     let end = min(start + p.split_len, blocks);
-    var a00 = vec4<f32>(0.0); var a01 = vec4<f32>(0.0); var a02 = vec4<f32>(0.0); var a03 = vec4<f32>(0.0);
-    var a10 = vec4<f32>(0.0); var a11 = vec4<f32>(0.0); var a12 = vec4<f32>(0.0); var a13 = vec4<f32>(0.0);
-    var a20 = vec4<f32>(0.0); var a21 = vec4<f32>(0.0); var a22 = vec4<f32>(0.0); var a23 = vec4<f32>(0.0);
+    var a0: array<vec4<f32>, 12>;
+    var a1: array<vec4<f32>, 12>;
+    var a2: array<vec4<f32>, 12>;
     for (var b = start; b < end; b++) {
         let xb = b % p.blocks;
         let y = (b / p.blocks) % p.height;
@@ -317,50 +345,24 @@ fn weight_grad(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) 
         // slot s = pixel * 4 + j: this lane loads slots lane and lane + 8
         let lo = grad_at(n, y, x0 + lane / 4u, kb, lane % 4u);
         let hi = grad_at(n, y, x0 + 2u + lane / 4u, kb, lane % 4u);
+        let g = array(
+            subgroupShuffle(lo, 0u), subgroupShuffle(lo, 1u), subgroupShuffle(lo, 2u), subgroupShuffle(lo, 3u),
+            subgroupShuffle(lo, 4u), subgroupShuffle(lo, 5u), subgroupShuffle(lo, 6u), subgroupShuffle(lo, 7u),
+            subgroupShuffle(hi, 0u), subgroupShuffle(hi, 1u), subgroupShuffle(hi, 2u), subgroupShuffle(hi, 3u),
+            subgroupShuffle(hi, 4u), subgroupShuffle(hi, 5u), subgroupShuffle(hi, 6u), subgroupShuffle(hi, 7u),
+        );
         let plane = n * p.src_channels + c;
-        let sy = i32(y + ky) - 1;
+        let yi = i32(y);
         let xi = i32(x0);
-        let r0 = at(plane, sy, xi - 1);
-        let r1 = at(plane, sy, xi);
-        let r2 = at(plane, sy, xi + 1);
-        let r3 = at(plane, sy, xi + 2);
-        let r4 = at(plane, sy, xi + 3);
-        let r5 = at(plane, sy, xi + 4);
-        // pixel 0 (slots 0..3 of lo) meets taps kx = 0, 1, 2 at r0, r1, r2; and so on
-        var g0 = subgroupShuffle(lo, 0u);
-        var g1 = subgroupShuffle(lo, 1u);
-        var g2 = subgroupShuffle(lo, 2u);
-        var g3 = subgroupShuffle(lo, 3u);
-        a00 = fma(vec4(r0), g0, a00); a01 = fma(vec4(r0), g1, a01); a02 = fma(vec4(r0), g2, a02); a03 = fma(vec4(r0), g3, a03);
-        a10 = fma(vec4(r1), g0, a10); a11 = fma(vec4(r1), g1, a11); a12 = fma(vec4(r1), g2, a12); a13 = fma(vec4(r1), g3, a13);
-        a20 = fma(vec4(r2), g0, a20); a21 = fma(vec4(r2), g1, a21); a22 = fma(vec4(r2), g2, a22); a23 = fma(vec4(r2), g3, a23);
-        g0 = subgroupShuffle(lo, 4u);
-        g1 = subgroupShuffle(lo, 5u);
-        g2 = subgroupShuffle(lo, 6u);
-        g3 = subgroupShuffle(lo, 7u);
-        a00 = fma(vec4(r1), g0, a00); a01 = fma(vec4(r1), g1, a01); a02 = fma(vec4(r1), g2, a02); a03 = fma(vec4(r1), g3, a03);
-        a10 = fma(vec4(r2), g0, a10); a11 = fma(vec4(r2), g1, a11); a12 = fma(vec4(r2), g2, a12); a13 = fma(vec4(r2), g3, a13);
-        a20 = fma(vec4(r3), g0, a20); a21 = fma(vec4(r3), g1, a21); a22 = fma(vec4(r3), g2, a22); a23 = fma(vec4(r3), g3, a23);
-        g0 = subgroupShuffle(hi, 0u);
-        g1 = subgroupShuffle(hi, 1u);
-        g2 = subgroupShuffle(hi, 2u);
-        g3 = subgroupShuffle(hi, 3u);
-        a00 = fma(vec4(r2), g0, a00); a01 = fma(vec4(r2), g1, a01); a02 = fma(vec4(r2), g2, a02); a03 = fma(vec4(r2), g3, a03);
-        a10 = fma(vec4(r3), g0, a10); a11 = fma(vec4(r3), g1, a11); a12 = fma(vec4(r3), g2, a12); a13 = fma(vec4(r3), g3, a13);
-        a20 = fma(vec4(r4), g0, a20); a21 = fma(vec4(r4), g1, a21); a22 = fma(vec4(r4), g2, a22); a23 = fma(vec4(r4), g3, a23);
-        g0 = subgroupShuffle(hi, 4u);
-        g1 = subgroupShuffle(hi, 5u);
-        g2 = subgroupShuffle(hi, 6u);
-        g3 = subgroupShuffle(hi, 7u);
-        a00 = fma(vec4(r3), g0, a00); a01 = fma(vec4(r3), g1, a01); a02 = fma(vec4(r3), g2, a02); a03 = fma(vec4(r3), g3, a03);
-        a10 = fma(vec4(r4), g0, a10); a11 = fma(vec4(r4), g1, a11); a12 = fma(vec4(r4), g2, a12); a13 = fma(vec4(r4), g3, a13);
-        a20 = fma(vec4(r5), g0, a20); a21 = fma(vec4(r5), g1, a21); a22 = fma(vec4(r5), g2, a22); a23 = fma(vec4(r5), g3, a23);
+        grad_taps(&a0, segment(plane, yi - 1, xi), g);
+        grad_taps(&a1, segment(plane, yi, xi), g);
+        grad_taps(&a2, segment(plane, yi + 1, xi), g);
     }
-    if t >= triples {
+    if t >= p.src_channels {
         return;
     }
     let col0 = kb * 16u;
-    store_taps(t, 0u, col0, split, array(a00, a01, a02, a03));
-    store_taps(t, 1u, col0, split, array(a10, a11, a12, a13));
-    store_taps(t, 2u, col0, split, array(a20, a21, a22, a23));
+    store_row(c, 0u, col0, split, a0);
+    store_row(c, 1u, col0, split, a1);
+    store_row(c, 2u, col0, split, a2);
 }

@@ -103,7 +103,7 @@ pub(crate) fn weight_grad(x: &Tensor, grad_out: &Tensor, g: &ConvGeometry) -> Re
     let blocks_per_row = g.w.div_ceil(PIX);
     let blocks = g.n * g.h * blocks_per_row;
     let col_blocks = g.k.div_ceil(COLS);
-    let split_len = split_len(3 * g.c * col_blocks, blocks, 64, 1);
+    let split_len = split_len(g.c * col_blocks, blocks, 64, 1);
     let splits = blocks.div_ceil(split_len);
     let params = Params {
         src_channels: dim(op, g.c)?,
@@ -127,7 +127,7 @@ pub(crate) fn weight_grad(x: &Tensor, grad_out: &Tensor, g: &ConvGeometry) -> Re
     )?;
     let partial = Tensor::empty(gpu, op, &[splits, g.k, g.c * 9], DType::F32)?;
     let groups = [
-        dim(op, (3 * g.c).div_ceil(WORKGROUP))?,
+        dim(op, g.c.div_ceil(WORKGROUP))?,
         dim(op, col_blocks)?,
         dim(op, splits)?,
     ];
