@@ -7,6 +7,7 @@ use crate::common::*;
 use crate::softmax::{logits, softmax_ref, softmax_vjp, FD_MAX, SHAPES};
 use rope_gpu::autograd::Var;
 use rope_gpu::ops::soft_argmax;
+use rope_gpu::DType;
 
 fn centre(i: usize, w: usize) -> [f64; 2] {
     [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5]
@@ -79,6 +80,9 @@ fn soft_argmax_rejects_bad_shapes() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("soft_argmax"), "{e}");
+    let huge = rope_gpu::Tensor::empty(&gpu, "test", &[1, 1, 4096, 2048], DType::F32).unwrap();
+    let e = soft_argmax::soft_argmax(&huge).unwrap_err().to_string();
+    assert!(e.contains("4096 x 2048"), "{e}");
     let coords = soft_argmax::soft_argmax(&x).unwrap();
     let wrong = upload(&gpu, &[0.0; 6], &[1, 3, 2]);
     let e = soft_argmax::soft_argmax_backward(&x, &coords, &wrong)

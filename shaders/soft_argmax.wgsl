@@ -14,35 +14,61 @@ struct Params {
 @group(0) @binding(2) var<storage, read_write> coords: array<f32>;
 @group(0) @binding(3) var<storage, read> grad: array<f32>;
 @group(0) @binding(4) var<storage, read_write> dlogits: array<f32>;
+@group(0) @binding(1) var<storage, read> logits4: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> dlogits4: array<vec4<f32>>;
 
 fn logit(i: u32) -> f32 {
     return logits[i];
 }
 
-fn centre(i: u32) -> vec2<f32> {
-    return vec2<f32>(f32(i % p.w), f32(i / p.w)) + 0.5;
+fn logit4(i: u32) -> vec4<f32> {
+    return logits4[i];
 }
 
-@compute @workgroup_size(256)
+// Row and column by f32 division: lavapipe has no vector integer division.
+// Exact for maps under 2^23 pixels (the op checks): (i + 0.5) / w stays more
+// than 0.5 / w away from an integer, well above its rounding error.
+fn centre(i: u32) -> vec2<f32> {
+    let f = f32(i);
+    let row = floor((f + 0.5) / f32(p.w));
+    return vec2<f32>(f - row * f32(p.w), row) + 0.5;
+}
+
+// The x and y centres of pixels 4 i4 .. 4 i4 + 3.
+fn centres4(i4: u32) -> array<vec4<f32>, 2> {
+    let f = vec4<f32>(f32(4u * i4)) + vec4<f32>(0.0, 1.0, 2.0, 3.0);
+    let row = floor((f + 0.5) / f32(p.w));
+    return array(f - row * f32(p.w) + 0.5, row + 0.5);
+}
+
+// One pass after the max: the expectation is sum e c / sum e, e = exp(x - max).
+@compute @workgroup_size(LANES)
 fn soft_argmax(@builtin(local_invocation_index) lane: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let map = map_id(wg, groups, p.maps);
     let size = p.h * p.w;
     let base = map.index * size;
-    let s = map_softmax(lane, base, size);
-    var acc = vec2<f32>(0.0);
-    for (var i = lane; i < size; i += 256u) {
-        acc += prob(s, base + i) * centre(i);
+    let top = map_max(lane, base, size);
+    var acc = vec3<f32>(0.0);
+    for (var i = lane; i < size; i += LANES) {
+        let e = exp(logit(base + i) - top);
+        acc += e * vec3<f32>(centre(i), 1.0);
     }
+    store_expectation(lane, map, acc);
+}
+
+// Writes (x, y) = (sum e cx, sum e cy) / sum e over the workgroup's lanes.
+fn store_expectation(lane: u32, map: MapId, acc: vec3<f32>) {
     let x = workgroup_sum(lane, acc.x);
     let y = workgroup_sum(lane, acc.y);
+    let inv = 1.0 / workgroup_sum(lane, acc.z);
     if map.owner && lane == 0u {
-        coords[2u * map.index] = x;
-        coords[2u * map.index + 1u] = y;
+        coords[2u * map.index] = x * inv;
+        coords[2u * map.index + 1u] = y * inv;
     }
 }
 
 // dz = p * (g . (c - E[c])), c the cell centre
-@compute @workgroup_size(256)
+@compute @workgroup_size(LANES)
 fn soft_argmax_backward(@builtin(local_invocation_index) lane: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let map = map_id(wg, groups, p.maps);
     let size = p.h * p.w;
@@ -51,8 +77,43 @@ fn soft_argmax_backward(@builtin(local_invocation_index) lane: u32, @builtin(wor
     let mean = vec2<f32>(coords[2u * map.index], coords[2u * map.index + 1u]);
     let g = vec2<f32>(grad[2u * map.index], grad[2u * map.index + 1u]);
     if map.owner {
-        for (var i = lane; i < size; i += 256u) {
+        for (var i = lane; i < size; i += LANES) {
             dlogits[base + i] = prob(s, base + i) * dot(g, centre(i) - mean);
+        }
+    }
+}
+
+@compute @workgroup_size(LANES)
+fn soft_argmax4(@builtin(local_invocation_index) lane: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let map = map_id(wg, groups, p.maps);
+    let size4 = p.h * p.w / 4u;
+    let base4 = map.index * size4;
+    let top = map_max4(lane, base4, size4);
+    var ax = vec4<f32>(0.0);
+    var ay = vec4<f32>(0.0);
+    var sum = vec4<f32>(0.0);
+    for (var i = lane; i < size4; i += LANES) {
+        let e = exp(logit4(base4 + i) - top);
+        let c = centres4(i);
+        ax += e * c[0];
+        ay += e * c[1];
+        sum += e;
+    }
+    store_expectation(lane, map, vec3<f32>((ax.x + ax.y) + (ax.z + ax.w), (ay.x + ay.y) + (ay.z + ay.w), (sum.x + sum.y) + (sum.z + sum.w)));
+}
+
+@compute @workgroup_size(LANES)
+fn soft_argmax_backward4(@builtin(local_invocation_index) lane: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let map = map_id(wg, groups, p.maps);
+    let size4 = p.h * p.w / 4u;
+    let base4 = map.index * size4;
+    let s = map_softmax4(lane, base4, size4);
+    let mean = vec2<f32>(coords[2u * map.index], coords[2u * map.index + 1u]);
+    let g = vec2<f32>(grad[2u * map.index], grad[2u * map.index + 1u]);
+    if map.owner {
+        for (var i = lane; i < size4; i += LANES) {
+            let c = centres4(i);
+            dlogits4[base4 + i] = prob4(s, base4 + i) * (g.x * (c[0] - mean.x) + g.y * (c[1] - mean.y));
         }
     }
 }

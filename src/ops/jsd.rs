@@ -5,7 +5,7 @@
 
 use crate::error::{shape_err, Result};
 use crate::ops::launch;
-use crate::ops::softmax::{map_dims, per_map};
+use crate::ops::softmax::{map_dims, map_entry, per_map};
 use crate::shaders;
 use crate::tensor::{DType, Tensor};
 
@@ -75,7 +75,7 @@ pub fn jsd_loss(logits: &Tensor, targets: &Tensor, mask: &Tensor) -> Result<JsdL
     launch(
         gpu,
         jsd,
-        "jsd_maps",
+        map_entry(params.size, "jsd_maps", "jsd_maps4"),
         &params,
         &buffers,
         per_map(logits, params.maps)?,
@@ -109,7 +109,7 @@ pub fn jsd_loss_backward(
     launch(
         gpu,
         &shaders::JSD,
-        "jsd_backward",
+        map_entry(params.size, "jsd_backward", "jsd_backward4"),
         &params,
         // bindings 4 and 5 (per-map losses, loss) are unused here
         &[logits, targets, mask, scale, scale, scale, grad, &out],

@@ -5,7 +5,7 @@
 
 use crate::error::{shape_err, Result};
 use crate::ops::launch;
-use crate::ops::softmax::{map_dims, per_map};
+use crate::ops::softmax::{map_dims, map_entry, per_map};
 use crate::shaders;
 use crate::tensor::{DType, Tensor};
 
@@ -17,16 +17,33 @@ struct Params {
     w: u32,
 }
 
+/// Pixels a map may have: the kernels find rows by f32 division, exact below this.
+const MAX_PIXELS: u32 = 1 << 23;
+
+fn soft_argmax_dims(op: &'static str, logits: &Tensor) -> Result<[u32; 3]> {
+    let [maps, h, w] = map_dims(op, logits)?;
+    if h as u64 * w as u64 >= MAX_PIXELS as u64 {
+        return shape_err(
+            op,
+            format!(
+                "maps of {h} x {w} pixels: at most {} allowed",
+                MAX_PIXELS - 1
+            ),
+        );
+    }
+    Ok([maps, h, w])
+}
+
 /// [N, C, H, W] logits -> [N, C, 2] expected (x, y).
 pub fn soft_argmax(logits: &Tensor) -> Result<Tensor> {
     let op = "soft_argmax";
-    let [maps, h, w] = map_dims(op, logits)?;
+    let [maps, h, w] = soft_argmax_dims(op, logits)?;
     let [n, c, ..] = logits.dims4(op)?;
     let coords = Tensor::empty(logits.gpu(), op, &[n, c, 2], DType::F32)?;
     launch(
         logits.gpu(),
         &shaders::SOFT_ARGMAX,
-        "soft_argmax",
+        map_entry(h * w, "soft_argmax", "soft_argmax4"),
         &Params { maps, h, w },
         &[logits, &coords],
         per_map(logits, maps)?,
@@ -37,7 +54,7 @@ pub fn soft_argmax(logits: &Tensor) -> Result<Tensor> {
 /// Gradient w.r.t. the logits from the forward's `coords` and their gradient.
 pub fn soft_argmax_backward(logits: &Tensor, coords: &Tensor, grad: &Tensor) -> Result<Tensor> {
     let op = "soft_argmax_backward";
-    let [maps, h, w] = map_dims(op, logits)?;
+    let [maps, h, w] = soft_argmax_dims(op, logits)?;
     let [n, c, ..] = logits.dims4(op)?;
     if coords.shape() != [n, c, 2] || grad.shape() != [n, c, 2] {
         return shape_err(
@@ -55,7 +72,7 @@ pub fn soft_argmax_backward(logits: &Tensor, coords: &Tensor, grad: &Tensor) -> 
     launch(
         logits.gpu(),
         &shaders::SOFT_ARGMAX,
-        "soft_argmax_backward",
+        map_entry(h * w, "soft_argmax_backward", "soft_argmax_backward4"),
         &Params { maps, h, w },
         &[logits, coords, grad, &out],
         per_map(logits, maps)?,

@@ -23,6 +23,15 @@ pub(crate) fn map_dims(op: &'static str, x: &Tensor) -> Result<[u32; 3]> {
     Ok([dim(op, n * c)?, dim(op, h)?, dim(op, w)?])
 }
 
+/// The vec4 twin of a per-map entry point where the maps' `size` (elements)
+/// is a multiple of 4, else the scalar one.
+pub(crate) fn map_entry(size: u32, scalar: &'static str, vec4: &'static str) -> &'static str {
+    match size % 4 {
+        0 => vec4,
+        _ => scalar,
+    }
+}
+
 /// Grid of one workgroup per map.
 pub(crate) fn per_map(x: &Tensor, maps: u32) -> Result<[u32; 3]> {
     x.gpu().grid(maps as u64, 1)
@@ -37,7 +46,7 @@ pub fn channel_softmax(x: &Tensor) -> Result<Tensor> {
     launch(
         x.gpu(),
         &shaders::SOFTMAX,
-        "softmax",
+        map_entry(params.size, "softmax", "softmax4"),
         &params,
         &[x, x, &out],
         per_map(x, maps)?,
@@ -61,7 +70,7 @@ pub fn channel_softmax_backward(probs: &Tensor, grad: &Tensor) -> Result<Tensor>
     launch(
         probs.gpu(),
         &shaders::SOFTMAX,
-        "softmax_backward",
+        map_entry(params.size, "softmax_backward", "softmax_backward4"),
         &params,
         &[probs, grad, &out],
         per_map(probs, maps)?,
