@@ -82,6 +82,17 @@ fn at(plane: u32, y: i32, x: i32) -> f32 {
     return select(0.0, src[index], inside);
 }
 
+struct RowBlock {
+    n: u32,
+    y: u32,
+    x0: u32,
+}
+
+// Block b of the batch's rows cut into blocks of `pixels` pixels.
+fn row_block(b: u32, pixels: u32) -> RowBlock {
+    return RowBlock(b / (p.blocks * p.height), (b / p.blocks) % p.height, (b % p.blocks) * pixels);
+}
+
 fn store(n: u32, y: u32, x: u32, col0: u32, acc: array<vec4<f32>, 4>) {
     if x >= p.width {
         return;
@@ -103,11 +114,10 @@ fn forward(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wg: 
     let blocks = p.batch * p.height * p.blocks;
     let block = (wg.x + wg.y * groups.x) * 64u + li;
     // lanes past the end compute a copy of the last block: they take part in the shuffles
-    let b = min(block, blocks - 1u);
-    let xb = b % p.blocks;
-    let y = (b / p.blocks) % p.height;
-    let n = b / (p.blocks * p.height);
-    let x0 = i32(xb * 4u);
+    let at_block = row_block(min(block, blocks - 1u), 4u);
+    let n = at_block.n;
+    let y = at_block.y;
+    let x0 = i32(at_block.x0);
     let kb = wg.z;
     var a00 = vec4<f32>(0.0); var a01 = vec4<f32>(0.0); var a02 = vec4<f32>(0.0); var a03 = vec4<f32>(0.0);
     var a10 = vec4<f32>(0.0); var a11 = vec4<f32>(0.0); var a12 = vec4<f32>(0.0); var a13 = vec4<f32>(0.0);
@@ -193,11 +203,10 @@ fn forward_wide(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id)
     let blocks = p.batch * p.height * p.blocks;
     let block = (wg.x + wg.y * groups.x) * 64u + li;
     // lanes past the end compute a copy of the last block: they take part in the shuffles
-    let b = min(block, blocks - 1u);
-    let xb = b % p.blocks;
-    let y = (b / p.blocks) % p.height;
-    let n = b / (p.blocks * p.height);
-    let x0 = i32(xb * 8u);
+    let at_block = row_block(min(block, blocks - 1u), 8u);
+    let n = at_block.n;
+    let y = at_block.y;
+    let x0 = i32(at_block.x0);
     let kb = wg.z;
     var a0: array<vec4<f32>, 8>; var a1: array<vec4<f32>, 8>; var a2: array<vec4<f32>, 8>; var a3: array<vec4<f32>, 8>;
     var a4: array<vec4<f32>, 8>; var a5: array<vec4<f32>, 8>; var a6: array<vec4<f32>, 8>; var a7: array<vec4<f32>, 8>;
@@ -338,10 +347,10 @@ fn weight_grad(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) 
     var a1: array<vec4<f32>, 12>;
     var a2: array<vec4<f32>, 12>;
     for (var b = start; b < end; b++) {
-        let xb = b % p.blocks;
-        let y = (b / p.blocks) % p.height;
-        let n = b / (p.blocks * p.height);
-        let x0 = xb * 4u;
+        let at_block = row_block(b, 4u);
+        let n = at_block.n;
+        let y = at_block.y;
+        let x0 = at_block.x0;
         // slot s = pixel * 4 + j: this lane loads slots lane and lane + 8
         let lo = grad_at(n, y, x0 + lane / 4u, kb, lane % 4u);
         let hi = grad_at(n, y, x0 + 2u + lane / 4u, kb, lane % 4u);
