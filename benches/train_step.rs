@@ -26,17 +26,18 @@ use rope_gpu::model::input::prepare;
 use rope_gpu::model::{ImageTargets, ObjectModel, Rope, RopeConfig};
 use rope_gpu::nn::Module;
 use rope_gpu::ops::optim::AdamConfig;
+use rope_gpu::shaders::{self, Shader};
 use rope_gpu::Gpu;
 
 mod common;
 
 /// The kernel families that do the FLOPs `Gpu::flops` counts.
-const GEMM_SHADERS: [&str; 5] = [
-    "conv2d",
-    "conv2d_subgroup",
-    "conv3x3_rows",
-    "matmul",
-    "matmul_subgroup",
+const GEMM_SHADERS: [&Shader; 5] = [
+    &shaders::CONV2D,
+    &shaders::CONV2D_SUBGROUP,
+    &shaders::CONV3X3_ROWS,
+    &shaders::MATMUL,
+    &shaders::MATMUL_SUBGROUP,
 ];
 
 /// `clean` rendered samples followed by their OBA copies.
@@ -134,7 +135,7 @@ fn main() {
         // other kernel and no overhead between them
         let gemm: f64 = rows
             .iter()
-            .filter(|r| GEMM_SHADERS.contains(&r.shader))
+            .filter(|r| GEMM_SHADERS.iter().any(|s| s.name == r.shader))
             .map(|r| r.seconds)
             .sum();
         eprintln!(

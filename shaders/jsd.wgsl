@@ -36,10 +36,6 @@ fn logit4(i: u32) -> vec4<f32> {
     return logits4[i];
 }
 
-fn total(v: vec4<f32>) -> f32 {
-    return (v.x + v.y) + (v.z + v.w);
-}
-
 fn valid(map: u32) -> bool {
     let bits = mask[map];
     return select(bits != 0u, bitcast<f32>(bits) != 0.0, p.mask_f32 != 0u);

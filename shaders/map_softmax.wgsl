@@ -82,6 +82,11 @@ fn prob(s: Softmax, i: u32) -> f32 {
     return exp(logit(i) - s.top) * s.inv_sum;
 }
 
+// The sum of a vec4's lanes, pairwise (the vec4 kernels' per-lane partial sums).
+fn total(v: vec4<f32>) -> f32 {
+    return (v.x + v.y) + (v.z + v.w);
+}
+
 // map_max and map_softmax over the `size4` vec4 of logits from vec4 index `base4`.
 fn map_max4(lane: u32, base4: u32, size4: u32) -> f32 {
     var top4 = logit4(base4);
@@ -97,7 +102,7 @@ fn map_softmax4(lane: u32, base4: u32, size4: u32) -> Softmax {
     for (var i = lane; i < size4; i += LANES) {
         sum += exp(logit4(base4 + i) - top);
     }
-    return Softmax(top, 1.0 / workgroup_sum(lane, (sum.x + sum.y) + (sum.z + sum.w)));
+    return Softmax(top, 1.0 / workgroup_sum(lane, total(sum)));
 }
 
 fn prob4(s: Softmax, i: u32) -> vec4<f32> {

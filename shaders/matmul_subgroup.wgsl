@@ -48,7 +48,7 @@ fn pack(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let col = i % pp.dst_cols;
     var v = 0.0;
     if r < pp.rows && col < pp.cols {
-        v = select(src[r * pp.cols + col], src[col * pp.rows + r], pp.transposed == 1u);
+        v = src[select(r * pp.cols + col, col * pp.rows + r, pp.transposed == 1u)];
     }
     c[i] = v;
 }

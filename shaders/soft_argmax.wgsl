@@ -99,7 +99,7 @@ fn soft_argmax4(@builtin(local_invocation_index) lane: u32, @builtin(workgroup_i
         ay += e * c[1];
         sum += e;
     }
-    store_expectation(lane, map, vec3<f32>((ax.x + ax.y) + (ax.z + ax.w), (ay.x + ay.y) + (ay.z + ay.w), (sum.x + sum.y) + (sum.z + sum.w)));
+    store_expectation(lane, map, vec3<f32>(total(ax), total(ay), total(sum)));
 }
 
 @compute @workgroup_size(LANES)

@@ -74,7 +74,7 @@ fn softmax_backward4(@builtin(local_invocation_index) lane: u32, @builtin(workgr
     for (var i = lane; i < size4; i += LANES) {
         acc += src4[base4 + i] * grad4[base4 + i];
     }
-    let expected = workgroup_sum(lane, (acc.x + acc.y) + (acc.z + acc.w));
+    let expected = workgroup_sum(lane, total(acc));
     if map.owner {
         for (var i = lane; i < size4; i += LANES) {
             dst4[base4 + i] = src4[base4 + i] * (grad4[base4 + i] - expected);
