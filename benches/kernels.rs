@@ -16,8 +16,8 @@ use rope_gpu::ops::batch_norm::{batch_stats, normalize, normalize_backward};
 use rope_gpu::ops::conv2d::{
     conv2d, conv2d_input_grad, conv2d_weight_grad, ConvGeometry, ConvSpec, ConvTransposeSpec,
 };
+use rope_gpu::ops::matmul::matmul;
 use rope_gpu::ops::reduce::{channel_sum, Term};
-use rope_gpu::ops::{elementwise, matmul::matmul};
 
 fn conv_benches(c: &mut Criterion) {
     let gpu = gpu();
@@ -117,14 +117,7 @@ fn memory_benches(c: &mut Criterion) {
         .sample_size(10)
         .measurement_time(Duration::from_secs(3))
         .warm_up_time(Duration::from_secs(1));
-    let n = 16 << 20;
-    let x = random(&gpu, &[n], 9);
-    g.throughput(Throughput::Bytes((8 * n) as u64));
-    g.bench_function("copy (scale_shift, read + write)", |bch| {
-        bch.iter_custom(timed(&gpu, &mut || {
-            drop(elementwise::scale_shift(&x, 1.0, 0.0).unwrap())
-        }))
-    });
+    copy_reference(&mut g, &gpu);
     // the cpu config's stem output (4 images at 240x320 in, 16 x 120x160 out)
     let shape = [4, 16, 120, 160];
     let bytes = (shape.iter().product::<usize>() * 4) as u64;

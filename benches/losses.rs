@@ -12,7 +12,7 @@ use common::*;
 use criterion::{criterion_group, criterion_main, Criterion, SamplingMode, Throughput};
 use rope_gpu::autograd::Var;
 use rope_gpu::ops::optim::{adam_update, AdamConfig};
-use rope_gpu::ops::{elementwise, jsd, soft_argmax, softmax};
+use rope_gpu::ops::{jsd, soft_argmax, softmax};
 use rope_gpu::Tensor;
 
 fn loss_benches(c: &mut Criterion) {
@@ -23,14 +23,7 @@ fn loss_benches(c: &mut Criterion) {
         .measurement_time(Duration::from_secs(6))
         .warm_up_time(Duration::from_secs(1));
 
-    let n = 16 << 20;
-    let x = filled(&gpu, &[n], 9, |u| u);
-    g.throughput(Throughput::Bytes((8 * n) as u64));
-    g.bench_function("copy reference (scale_shift, 16 M f32)", |b| {
-        b.iter_custom(timed(&gpu, &mut || {
-            drop(elementwise::scale_shift(&x, 1.0, 0.0).unwrap())
-        }))
-    });
+    copy_reference(&mut g, &gpu);
 
     // ROPE's keypoint head: 128 RoIs x 11 landmarks of 112 x 112 logits
     let shape = [128, 11, 112, 112];

@@ -1,5 +1,6 @@
 //! RoIAlign and bicubic resize at ROPE's shapes, in GB/s: criterion's "B/s"
-//! counts each input and output tensor once (the least traffic the op needs).
+//! counts each input and output tensor once (the least traffic the op needs),
+//! next to a plain copy measured in the same run.
 //!
 //!     cargo bench --bench roi
 
@@ -19,6 +20,7 @@ fn roi_benches(c: &mut Criterion) {
         .sample_size(10)
         .measurement_time(Duration::from_secs(4))
         .warm_up_time(Duration::from_secs(1));
+    copy_reference(&mut g, &gpu);
 
     // ROPE's keypoint heads: 128 RoIs of 32 to 256 pixels in a 640 x 480
     // image, 28 x 28 aligned bins from the 1/4-scale 32-channel map

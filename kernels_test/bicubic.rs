@@ -46,7 +46,9 @@ fn bicubic_matches_reference() {
     let gpu = gpu();
     let mut r = rng(60);
     // ROPE's 28 -> 112 heatmap up-sampling (narrower), odd up, down, mixed,
-    // to 1x1, from 1x1, and the bench's 112 -> 150 x 130
+    // to 1x1, from 1x1, the bench's 112 -> 150 x 130, equal widths; outputs at
+    // least as wide as the input take the windowed entry point, the others
+    // the plain one
     for (n, c, h, w, oh, ow) in [
         (1, 2, 28, 28, 112, 112),
         (1, 2, 5, 3, 13, 7),
@@ -55,6 +57,7 @@ fn bicubic_matches_reference() {
         (1, 1, 4, 5, 1, 1),
         (1, 2, 1, 1, 3, 4),
         (2, 1, 112, 112, 150, 130),
+        (1, 2, 7, 9, 5, 9),
     ] {
         let x = random(&mut r, n * c * h * w);
         let y = bicubic(&upload(&gpu, &x, &[n, c, h, w]), [oh, ow]).unwrap();

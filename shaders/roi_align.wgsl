@@ -1,6 +1,14 @@
 // RoIAlign with torchvision (0.7+) semantics over [N, C, H, W] features and
 // [R, 5] boxes (batch_index, x1, y1, x2, y2) to [R, C, ph, pw].
 //
+// lavapipe scalarises every per-lane load, so the forward counts loads: it
+// first lays the features out channels-last, so that one vec4 load fetches 4
+// channels of a pixel; then an invocation pools 4 adjacent bins of one bin
+// row for 4 channels, and walks each sample row's samples left to right with
+// a window on the two feature columns the last sample read, loading a column
+// only when the samples move past it (once per sample row, where bins are
+// narrower than a cell, instead of once per sample).
+//
 // The backward pass is a deterministic gather, not a scatter with float
 // atomics. RoIAlign is separable: a bin's value is sum_y sum_x wy(bin_y, y)
 // wx(bin_x, x) f(y, x) / count, where wy sums the bilinear weights that the
@@ -27,6 +35,9 @@ struct Params {
     sampling_ratio: u32,
     aligned: u32,
     spatial_scale: f32,
+    // the channels_last pass: [outer, channels, plane] -> [outer, plane, padded channels]
+    outer: u32,
+    plane: u32,
 }
 
 @group(0) @binding(0) var<uniform> p: Params;
@@ -34,18 +45,18 @@ struct Params {
 @group(0) @binding(1) var<storage, read> src: array<f32>;
 @group(0) @binding(2) var<storage, read> boxes: array<f32>;
 @group(0) @binding(3) var<storage, read_write> dst: array<f32>;
+@group(0) @binding(3) var<storage, read_write> dst4: array<vec4<f32>>;
+// forward: the features channels-last, [N, H * W, channels rounded up to 8]
+// (zero padded); backward: the output gradient, [rois, pooled_h * pooled_w,
+// padded channels]; so that 4 channels come with one vec4 load
+@group(0) @binding(4) var<storage, read_write> last: array<vec4<f32>>;
 // backward: per RoI, the feature pixels its samples can reach (y0, y1, x0, x1),
 // inclusive; y0 > y1 for none; then per image, the RoI indices that can
 // belong to it (first, last + 1, -, -)
-@group(0) @binding(4) var<storage, read_write> footprints: array<vec4<u32>>;
+@group(0) @binding(5) var<storage, read_write> footprints: array<vec4<u32>>;
 // backward: per RoI, wy as [pooled_h, height] and then, after all RoIs' wy
 // (rois * pooled_h * height entries), wx as [pooled_w, width]
-@group(0) @binding(5) var<storage, read_write> weights: array<f32>;
-// backward: the output gradient channels-last, [rois, pooled_h * pooled_w,
-// channels rounded up to 8] (zero padded), so that the gather loads 8
-// channels with two vec4 loads
-@group(0) @binding(6) var<storage, read_write> grad_t: array<f32>;
-@group(0) @binding(6) var<storage, read> grad_t4: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read_write> weights: array<f32>;
 
 const MAX_GRID: u32 = 256u;
 
@@ -134,13 +145,6 @@ fn weight_at(t: Taps, cell: u32) -> f32 {
     return select(0.0, t.w_lo, t.lo == cell) + select(0.0, t.w_hi, t.hi == cell);
 }
 
-// The 4 channels of an invocation (a multiple of 4 and its next three):
-// those past the last channel repeat it and are not written.
-fn quad(first: u32) -> vec4<u32> {
-    let last = p.channels - 1u;
-    return vec4<u32>(first, min(first + 1u, last), min(first + 2u, last), min(first + 3u, last));
-}
-
 fn store(base: u32, first: u32, stride: u32, v: vec4<f32>) {
     for (var k = 0u; k < 4u; k++) {
         if first + k < p.channels {
@@ -149,41 +153,129 @@ fn store(base: u32, first: u32, stride: u32, v: vec4<f32>) {
     }
 }
 
-// One invocation per bin and 4 channels (see the backward pass).
+// vec4s per pixel (or bin) in the channels-last layout.
+fn quads_padded() -> u32 {
+    return padded_channels() / 4u;
+}
+
+const NO_COLUMN: u32 = 0xffffffffu;
+
+// 4 channels of one feature column on the two rows of a sample row's taps.
+struct Column {
+    x: u32,
+    top: vec4<f32>,
+    bottom: vec4<f32>,
+}
+
+// The columns of the last sample's left and right taps.
+struct Window {
+    lo: Column,
+    hi: Column,
+}
+
+// The two feature rows (as channels-last vec4 indices of their first pixel
+// and this invocation's quad) and weights of one sample row.
+struct Rows {
+    top: u32,
+    bottom: u32,
+    w_top: f32,
+    w_bottom: f32,
+}
+
+fn column(rows: Rows, x: u32) -> Column {
+    let at = x * quads_padded();
+    return Column(x, last[rows.top + at], last[rows.bottom + at]);
+}
+
+// Moves the window onto the columns of taps `t`, loading only new columns.
+fn slide(w: ptr<function, Window>, rows: Rows, t: Taps) {
+    if (*w).lo.x != t.lo {
+        if (*w).hi.x == t.lo {
+            (*w).lo = (*w).hi;
+        } else {
+            (*w).lo = column(rows, t.lo);
+        }
+    }
+    if (*w).hi.x != t.hi {
+        if (*w).lo.x == t.hi {
+            (*w).hi = (*w).lo;
+        } else {
+            (*w).hi = column(rows, t.hi);
+        }
+    }
+}
+
+// The sum over one sample row of bin `bx`'s samples, each weighted as
+// torchvision's bilinear_interpolate weights its 4 taps.
+fn bin_row(q: Roi, bx: u32, rows: Rows, w: ptr<function, Window>) -> vec4<f32> {
+    var sum = vec4<f32>(0.0);
+    for (var ix = 0u; ix < q.grid_w; ix++) {
+        let tx = taps(sample_at(q.start_x, q.bin_w, q.grid_w, bx, ix), p.width);
+        slide(w, rows, tx);
+        sum += rows.w_top * tx.w_lo * (*w).lo.top + rows.w_top * tx.w_hi * (*w).hi.top
+            + rows.w_bottom * tx.w_lo * (*w).lo.bottom + rows.w_bottom * tx.w_hi * (*w).hi.bottom;
+    }
+    return sum;
+}
+
+// Bins past pooled_w (the last group of a row) are pooled but not stored.
+// Rows of a multiple of 4 bins are stored a vec4 per channel.
+fn store_bins(r: u32, by: u32, bx: u32, c: u32, v: vec4<f32>) {
+    if c >= p.channels {
+        return;
+    }
+    let at = ((r * p.channels + c) * p.pooled_h + by) * p.pooled_w + bx;
+    if p.pooled_w % 4u == 0u {
+        dst4[at / 4u] = v;
+    } else {
+        for (var j = 0u; j < 4u && bx + j < p.pooled_w; j++) {
+            dst4[(at + j) / 4u][(at + j) % 4u] = v[j];
+        }
+    }
+}
+
+// One invocation per 4 bins of a bin row and 4 channels; the quads of one
+// group of bins are adjacent invocations, so a subgroup mostly shares the
+// RoI and walks the same columns.
 @compute @workgroup_size(256)
 fn forward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = linear_id(gid, groups);
     let quads = (p.channels + 3u) / 4u;
-    if i >= p.rois * quads * p.pooled_h * p.pooled_w {
+    let bin_groups = (p.pooled_w + 3u) / 4u;
+    if i >= p.rois * p.pooled_h * bin_groups * quads {
         return;
     }
-    let bx = i % p.pooled_w;
-    let by = (i / p.pooled_w) % p.pooled_h;
-    let c = ((i / (p.pooled_w * p.pooled_h)) % quads) * 4u;
-    let r = i / (p.pooled_w * p.pooled_h * quads);
+    let quad = i % quads;
+    let bx = (i / quads) % bin_groups * 4u;
+    let by = (i / (quads * bin_groups)) % p.pooled_h;
+    let r = i / (quads * bin_groups * p.pooled_h);
     let q = roi(r);
-    var acc = vec4<f32>(0.0);
+    var b0 = vec4<f32>(0.0);
+    var b1 = vec4<f32>(0.0);
+    var b2 = vec4<f32>(0.0);
+    var b3 = vec4<f32>(0.0);
     if q.valid {
-        let plane = (q.image * p.channels + quad(c)) * p.height;
+        let image = q.image * p.height;
         for (var iy = 0u; iy < q.grid_h; iy++) {
             let ty = taps(sample_at(q.start_y, q.bin_h, q.grid_h, by, iy), p.height);
-            let top = (plane + ty.lo) * p.width;
-            let bottom = (plane + ty.hi) * p.width;
-            for (var ix = 0u; ix < q.grid_w; ix++) {
-                let tx = taps(sample_at(q.start_x, q.bin_w, q.grid_w, bx, ix), p.width);
-                let tl = top + tx.lo;
-                let tr = top + tx.hi;
-                let bl = bottom + tx.lo;
-                let br = bottom + tx.hi;
-                acc += ty.w_lo * tx.w_lo * vec4<f32>(src[tl.x], src[tl.y], src[tl.z], src[tl.w])
-                    + ty.w_lo * tx.w_hi * vec4<f32>(src[tr.x], src[tr.y], src[tr.z], src[tr.w])
-                    + ty.w_hi * tx.w_lo * vec4<f32>(src[bl.x], src[bl.y], src[bl.z], src[bl.w])
-                    + ty.w_hi * tx.w_hi * vec4<f32>(src[br.x], src[br.y], src[br.z], src[br.w]);
-            }
+            let row = p.width * quads_padded();
+            let rows = Rows((image + ty.lo) * row + quad, (image + ty.hi) * row + quad, ty.w_lo, ty.w_hi);
+            let none = Column(NO_COLUMN, vec4<f32>(0.0), vec4<f32>(0.0));
+            var w = Window(none, none);
+            b0 += bin_row(q, bx, rows, &w);
+            b1 += bin_row(q, bx + 1u, rows, &w);
+            b2 += bin_row(q, bx + 2u, rows, &w);
+            b3 += bin_row(q, bx + 3u, rows, &w);
         }
     }
-    let bins = p.pooled_h * p.pooled_w;
-    store(r * p.channels * bins + by * p.pooled_w + bx, c, bins, acc / q.count);
+    // Channel k of the quad is component k of each bin's sum. Written out, not
+    // as a loop over k: lavapipe dropped such a loop's later stores in
+    // subgroups whose invocations had diverged in the sampling loops.
+    let sums = transpose(mat4x4<f32>(b0, b1, b2, b3)) * (1.0 / q.count);
+    store_bins(r, by, bx, quad * 4u, sums[0]);
+    store_bins(r, by, bx, quad * 4u + 1u, sums[1]);
+    store_bins(r, by, bx, quad * 4u + 2u, sums[2]);
+    store_bins(r, by, bx, quad * 4u + 3u, sums[3]);
 }
 
 // The samples (bin * grid + i, over all bins of one axis) that can reach
@@ -302,20 +394,26 @@ fn padded_channels() -> u32 {
     return (p.channels + 7u) / 8u * 8u;
 }
 
-// Pass 3 of the backward: the output gradient channels-last (src is [rois,
-// channels, bins]).
+// [outer, channels, plane] to [outer, plane, padded channels]: the features
+// before the forward (outer = N, plane = H * W), pass 3 of the backward the
+// output gradient (outer = rois, plane = bins). One invocation per vec4.
 @compute @workgroup_size(256)
 fn channels_last(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = linear_id(gid, groups);
-    let cp = padded_channels();
-    let bins = p.pooled_h * p.pooled_w;
-    if i >= p.rois * bins * cp {
+    let qp = quads_padded();
+    if i >= p.outer * p.plane * qp {
         return;
     }
-    let c = i % cp;
-    let b = (i / cp) % bins;
-    let r = i / (cp * bins);
-    grad_t[i] = select(0.0, src[(r * p.channels + min(c, p.channels - 1u)) * bins + b], c < p.channels);
+    let c = (i % qp) * 4u;
+    let s = (i / qp) % p.plane;
+    let base = i / (qp * p.plane) * p.channels;
+    var v = vec4<f32>(0.0);
+    for (var k = 0u; k < 4u; k++) {
+        if c + k < p.channels {
+            v[k] = src[(base + c + k) * p.plane + s];
+        }
+    }
+    last[i] = v;
 }
 
 // Pass 4 of the backward, the gather. One invocation per feature pixel and 8
@@ -357,8 +455,8 @@ fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
             for (var bx = bx_range.x; bx < bx_range.y; bx++) {
                 let w = wy * weights[wx_base + (r * p.pooled_w + bx) * p.width + cx];
                 let o = (row + bx * octs) * 2u;
-                sum0 += w * grad_t4[o];
-                sum1 += w * grad_t4[o + 1u];
+                sum0 += w * last[o];
+                sum1 += w * last[o + 1u];
             }
         }
         acc0 += sum0 / q.count;

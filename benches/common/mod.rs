@@ -5,6 +5,9 @@
 
 use std::time::{Duration, Instant};
 
+use criterion::measurement::WallTime;
+use criterion::{BenchmarkGroup, Throughput};
+use rope_gpu::ops::elementwise;
 use rope_gpu::{Gpu, Tensor};
 
 pub fn gpu() -> Gpu {
@@ -53,4 +56,17 @@ pub fn timed<'a>(gpu: &'a Gpu, op: &'a mut dyn FnMut()) -> impl FnMut(u64) -> Du
         gpu.synchronize().unwrap();
         start.elapsed()
     }
+}
+
+/// The plain copy (16 M f32 through `scale_shift(1, 0)`, vec4 loads) that
+/// memory-bound kernels are measured against, in the same bench run.
+pub fn copy_reference(g: &mut BenchmarkGroup<WallTime>, gpu: &Gpu) {
+    let n = 16 << 20;
+    let x = random(gpu, &[n], 9);
+    g.throughput(Throughput::Bytes((8 * n) as u64));
+    g.bench_function("copy reference (scale_shift, 16 M f32)", |b| {
+        b.iter_custom(timed(gpu, &mut || {
+            drop(elementwise::scale_shift(&x, 1.0, 0.0).unwrap())
+        }))
+    });
 }

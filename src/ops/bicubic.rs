@@ -39,14 +39,28 @@ pub fn bicubic(x: &Tensor, size: [usize; 2]) -> Result<Tensor> {
         scale_x: w as f32 / size[1] as f32,
     };
     let out = Tensor::empty(x.gpu(), op, &[n, c, size[0], size[1]], DType::F32)?;
-    let count = out.numel();
+    let (entry, count) = if widens_safely(w, size[1]) {
+        // one invocation per 8 adjacent outputs of a row (OUTPUTS in the shader)
+        ("bicubic_up", n * c * size[0] * size[1].div_ceil(8))
+    } else {
+        ("bicubic", out.numel())
+    };
     launch(
         x.gpu(),
         &shaders::BICUBIC,
-        "bicubic",
+        entry,
         &p,
         &[x, &out],
         per_element(x.gpu(), count)?,
     )?;
     Ok(out)
+}
+
+/// Whether consecutive outputs' taps start at most one column apart in the
+/// kernel's f32 arithmetic, as `bicubic_up` needs. The source position
+/// `(x + 0.5) * in / out - 0.5` is exact for equal widths; otherwise it errs
+/// by up to about `in * 2^-23`, so two positions differ by at most
+/// `in / out + in * 2^-22`, below 1 while `in * out < 2^22`.
+fn widens_safely(input: usize, output: usize) -> bool {
+    input == output || (output > input && input * output < 1 << 22)
 }

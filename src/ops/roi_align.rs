@@ -38,6 +38,9 @@ struct Params {
     sampling_ratio: u32,
     aligned: u32,
     spatial_scale: f32,
+    /// The channels_last pass's [outer, channels, plane].
+    outer: u32,
+    plane: u32,
 }
 
 fn params(
@@ -81,6 +84,8 @@ fn params(
         sampling_ratio: spec.sampling_ratio.max(0) as u32,
         aligned: spec.aligned as u32,
         spatial_scale: spec.spatial_scale,
+        outer: 0,
+        plane: 0,
     })
 }
 
@@ -108,15 +113,20 @@ pub fn roi_align(features: &Tensor, boxes: &Tensor, spec: &RoiAlignSpec) -> Resu
     let op = "roi_align";
     features.expect_dtype(op, DType::F32)?;
     let dims = features.dims4(op)?;
-    let p = params(op, dims, boxes, spec)?;
-    let [r, c, ph, pw] = [boxes.shape()[0], dims[1], spec.output[0], spec.output[1]];
-    let out = Tensor::empty(features.gpu(), op, &[r, c, ph, pw], DType::F32)?;
-    // one invocation per bin and 4 channels
+    let [n, c, h, w] = dims;
+    let [r, ph, pw] = [boxes.shape()[0], spec.output[0], spec.output[1]];
+    let gpu = features.gpu();
+    let out = Tensor::empty(gpu, op, &[r, c, ph, pw], DType::F32)?;
+    let p = channels_last_params(params(op, dims, boxes, spec)?, n, h * w)?;
+    let channels_last = channels_last_buffer(gpu, op, n * h * w, c)?;
+    let tensors = [features, boxes, &out, &channels_last];
+    dispatch("channels_last", &p, &tensors, channels_last.numel() / 4)?;
+    // one invocation per 4 bins of a row and 4 channels
     dispatch(
         "forward",
         &p,
-        &[features, boxes, &out],
-        r * c.div_ceil(4) * ph * pw,
+        &tensors,
+        r * ph * pw.div_ceil(4) * c.div_ceil(4),
     )?;
     Ok(out)
 }
@@ -130,7 +140,6 @@ pub fn roi_align_backward(
 ) -> Result<Tensor> {
     let op = "roi_align_backward";
     grad.expect_dtype(op, DType::F32)?;
-    let p = params(op, features, boxes, spec)?;
     let rois = boxes.shape()[0];
     let want = [rois, features[1], spec.output[0], spec.output[1]];
     if grad.shape() != want {
@@ -142,19 +151,35 @@ pub fn roi_align_backward(
     let gpu = grad.gpu();
     let out = Tensor::empty(gpu, op, &features, DType::F32)?;
     let [n, c, h, w] = features;
-    let footprints = Tensor::empty(gpu, op, &[rois + n, 4], DType::U32)?;
     let [ph, pw] = spec.output;
+    let p = channels_last_params(params(op, features, boxes, spec)?, rois, ph * pw)?;
+    let footprints = Tensor::empty(gpu, op, &[rois + n, 4], DType::U32)?;
     let table = rois * (ph * h + pw * w);
     let weights = Tensor::empty(gpu, op, &[table], DType::F32)?;
-    let padded = c.next_multiple_of(8);
-    let channels_last = Tensor::empty(gpu, op, &[rois * ph * pw * padded], DType::F32)?;
-    let tensors = [grad, boxes, &out, &footprints, &weights, &channels_last];
+    let channels_last = channels_last_buffer(gpu, op, rois * ph * pw, c)?;
+    let tensors = [grad, boxes, &out, &channels_last, &footprints, &weights];
     dispatch("footprint", &p, &tensors, rois + n)?;
     dispatch("axis_weights", &p, &tensors, table)?;
-    dispatch("channels_last", &p, &tensors, rois * ph * pw * padded)?;
+    dispatch("channels_last", &p, &tensors, channels_last.numel() / 4)?;
     // one invocation per feature pixel and 8 channels
-    dispatch("backward", &p, &tensors, n * (padded / 8) * h * w)?;
+    dispatch("backward", &p, &tensors, n * c.div_ceil(8) * h * w)?;
     Ok(out)
+}
+
+/// `p` with the channels_last pass set to transpose [outer, C, plane].
+fn channels_last_params(p: Params, outer: usize, plane: usize) -> Result<Params> {
+    let op = "roi_align";
+    Ok(Params {
+        outer: dim(op, outer)?,
+        plane: dim(op, plane)?,
+        ..p
+    })
+}
+
+/// [pixels, C rounded up to 8]: whole vec4s for the forward, two per
+/// invocation of the backward's gather.
+fn channels_last_buffer(gpu: &Gpu, op: &'static str, pixels: usize, c: usize) -> Result<Tensor> {
+    Tensor::empty(gpu, op, &[pixels * c.next_multiple_of(8)], DType::F32)
 }
 
 /// Uploads boxes (batch_index, x1, y1, x2, y2) after checking on the host what
