@@ -226,6 +226,17 @@ fn roi_align_rejects_bad_arguments() {
         "{}",
         err(&four, &s)
     );
+    // boxes of another rank are an error on both sides, not an index panic
+    let flat = upload(&gpu, &[0.0; 5], &[5]);
+    assert!(err(&flat, &s).contains("got [5]"), "{}", err(&flat, &s));
+    let g = upload(&gpu, &[0.0; 8], &[1, 2, 2, 2]);
+    let e = roi_align_backward(&g, &flat, [1, 2, 3, 4], &s)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("roi_align_backward") && e.contains("got [5]"),
+        "{e}"
+    );
     let ok = roi_boxes(&gpu, &[[0.0, 0.0, 0.0, 2.0, 2.0]], 1).unwrap();
     assert!(err(&ok, &spec([0, 2], 1.0, 2, false)).contains("roi_align"));
     assert!(err(&ok, &spec([2, 2], 1.0, 1000, false)).contains("sampling_ratio"));

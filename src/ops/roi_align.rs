@@ -43,11 +43,19 @@ struct Params {
     plane: u32,
 }
 
+/// What the channels_last pass transposes: the features [N, C, H * W] before
+/// the forward, the output gradient [R, C, ph * pw] in the backward.
+enum ChannelsLast {
+    Features,
+    Gradient,
+}
+
 fn params(
     op: &'static str,
     features: [usize; 4],
     boxes: &Tensor,
     spec: &RoiAlignSpec,
+    transposed: ChannelsLast,
 ) -> Result<Params> {
     boxes.expect_dtype(op, DType::F32)?;
     let rois = match boxes.shape() {
@@ -73,6 +81,10 @@ fn params(
     if !spec.spatial_scale.is_finite() {
         return shape_err(op, format!("spatial_scale {}", spec.spatial_scale));
     }
+    let [outer, plane] = match transposed {
+        ChannelsLast::Features => [n, h * w],
+        ChannelsLast::Gradient => [rois, spec.output[0] * spec.output[1]],
+    };
     Ok(Params {
         rois: dim(op, rois)?,
         channels: dim(op, c)?,
@@ -84,8 +96,8 @@ fn params(
         sampling_ratio: spec.sampling_ratio.max(0) as u32,
         aligned: spec.aligned as u32,
         spatial_scale: spec.spatial_scale,
-        outer: 0,
-        plane: 0,
+        outer: dim(op, outer)?,
+        plane: dim(op, plane)?,
     })
 }
 
@@ -113,11 +125,11 @@ pub fn roi_align(features: &Tensor, boxes: &Tensor, spec: &RoiAlignSpec) -> Resu
     let op = "roi_align";
     features.expect_dtype(op, DType::F32)?;
     let dims = features.dims4(op)?;
+    let p = params(op, dims, boxes, spec, ChannelsLast::Features)?;
     let [n, c, h, w] = dims;
     let [r, ph, pw] = [boxes.shape()[0], spec.output[0], spec.output[1]];
     let gpu = features.gpu();
     let out = Tensor::empty(gpu, op, &[r, c, ph, pw], DType::F32)?;
-    let p = channels_last_params(params(op, dims, boxes, spec)?, n, h * w)?;
     let channels_last = channels_last_buffer(gpu, op, n * h * w, c)?;
     let tensors = [features, boxes, &out, &channels_last];
     dispatch("channels_last", &p, &tensors, channels_last.numel() / 4)?;
@@ -140,6 +152,7 @@ pub fn roi_align_backward(
 ) -> Result<Tensor> {
     let op = "roi_align_backward";
     grad.expect_dtype(op, DType::F32)?;
+    let p = params(op, features, boxes, spec, ChannelsLast::Gradient)?;
     let rois = boxes.shape()[0];
     let want = [rois, features[1], spec.output[0], spec.output[1]];
     if grad.shape() != want {
@@ -152,7 +165,6 @@ pub fn roi_align_backward(
     let out = Tensor::empty(gpu, op, &features, DType::F32)?;
     let [n, c, h, w] = features;
     let [ph, pw] = spec.output;
-    let p = channels_last_params(params(op, features, boxes, spec)?, rois, ph * pw)?;
     let footprints = Tensor::empty(gpu, op, &[rois + n, 4], DType::U32)?;
     let table = rois * (ph * h + pw * w);
     let weights = Tensor::empty(gpu, op, &[table], DType::F32)?;
@@ -164,16 +176,6 @@ pub fn roi_align_backward(
     // one invocation per feature pixel and 8 channels
     dispatch("backward", &p, &tensors, n * c.div_ceil(8) * h * w)?;
     Ok(out)
-}
-
-/// `p` with the channels_last pass set to transpose [outer, C, plane].
-fn channels_last_params(p: Params, outer: usize, plane: usize) -> Result<Params> {
-    let op = "roi_align";
-    Ok(Params {
-        outer: dim(op, outer)?,
-        plane: dim(op, plane)?,
-        ..p
-    })
 }
 
 /// [pixels, C rounded up to 8]: whole vec4s for the forward, two per
