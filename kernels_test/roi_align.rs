@@ -229,26 +229,21 @@ fn roi_align_rejects_bad_arguments() {
     // boxes of another rank are an error on both sides, not an index panic
     let flat = upload(&gpu, &[0.0; 5], &[5]);
     assert!(err(&flat, &s).contains("got [5]"), "{}", err(&flat, &s));
-    let g = upload(&gpu, &[0.0; 8], &[1, 2, 2, 2]);
-    let e = roi_align_backward(&g, &flat, [1, 2, 3, 4], &s)
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("roi_align_backward") && e.contains("got [5]"),
-        "{e}"
-    );
+    let backward_err = |g: &[f64], g_shape: &[usize], b: &rope_gpu::Tensor| {
+        let e = roi_align_backward(&upload(&gpu, g, g_shape), b, [1, 2, 3, 4], &s)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("roi_align_backward"), "{e}");
+        e
+    };
+    let e = backward_err(&[0.0; 8], &[1, 2, 2, 2], &flat);
+    assert!(e.contains("got [5]"), "{e}");
     let ok = roi_boxes(&gpu, &[[0.0, 0.0, 0.0, 2.0, 2.0]], 1).unwrap();
     assert!(err(&ok, &spec([0, 2], 1.0, 2, false)).contains("roi_align"));
     assert!(err(&ok, &spec([2, 2], 1.0, 1000, false)).contains("sampling_ratio"));
     assert!(err(&ok, &spec([2, 2], f32::NAN, 2, false)).contains("spatial_scale"));
-    let bad_grad = upload(&gpu, &[0.0; 4], &[1, 1, 2, 2]);
-    let e = roi_align_backward(&bad_grad, &ok, [1, 2, 3, 4], &s)
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("roi_align_backward") && e.contains("[1, 2, 2, 2]"),
-        "{e}"
-    );
+    let e = backward_err(&[0.0; 4], &[1, 1, 2, 2], &ok);
+    assert!(e.contains("[1, 2, 2, 2]"), "{e}");
     let e = roi_boxes(&gpu, &[[1.0, 0.0, 0.0, 2.0, 2.0]], 1)
         .unwrap_err()
         .to_string();

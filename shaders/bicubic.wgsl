@@ -56,6 +56,31 @@ fn clamped(i: i32, extent: u32) -> u32 {
     return u32(clamp(i, 0, i32(extent) - 1));
 }
 
+// The 4 source rows of output row `row` (counted over all planes), as the
+// offsets of their first pixel, and their weights.
+struct TapRows {
+    at: vec4<u32>,
+    w: vec4<f32>,
+}
+
+fn tap_rows(row: u32) -> TapRows {
+    let ty = taps(row % p.out_h, p.scale_y);
+    let base = (row / p.out_h) * p.in_h;
+    let at = vec4<u32>(
+        clamped(ty.first, p.in_h),
+        clamped(ty.first + 1, p.in_h),
+        clamped(ty.first + 2, p.in_h),
+        clamped(ty.first + 3, p.in_h),
+    );
+    return TapRows((vec4<u32>(base) + at) * p.in_w, ty.w);
+}
+
+// Source column x (unclamped) on the 4 tap rows, interpolated along y.
+fn column(rows: TapRows, x: i32) -> f32 {
+    let c = clamped(x, p.in_w);
+    return dot(rows.w, vec4<f32>(src[rows.at.x + c], src[rows.at.y + c], src[rows.at.z + c], src[rows.at.w + c]));
+}
+
 // Any sizes: one invocation per output.
 @compute @workgroup_size(256)
 fn bicubic(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
@@ -63,29 +88,13 @@ fn bicubic(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     if i >= p.planes * p.out_h * p.out_w {
         return;
     }
-    let ty = taps((i / p.out_w) % p.out_h, p.scale_y);
+    let rows = tap_rows(i / p.out_w);
     let tx = taps(i % p.out_w, p.scale_x);
-    let base = (i / (p.out_w * p.out_h)) * p.in_h;
-    let x0 = clamped(tx.first, p.in_w);
-    let x1 = clamped(tx.first + 1, p.in_w);
-    let x2 = clamped(tx.first + 2, p.in_w);
-    let x3 = clamped(tx.first + 3, p.in_w);
-    var acc = 0.0;
-    for (var k = 0; k < 4; k++) {
-        let row = (base + clamped(ty.first + k, p.in_h)) * p.in_w;
-        let v = vec4<f32>(src[row + x0], src[row + x1], src[row + x2], src[row + x3]);
-        acc += ty.w[k] * dot(tx.w, v);
-    }
-    dst[i] = acc;
+    let f = tx.first;
+    dst[i] = dot(tx.w, vec4<f32>(column(rows, f), column(rows, f + 1), column(rows, f + 2), column(rows, f + 3)));
 }
 
 const OUTPUTS: u32 = 8u;
-
-// Source column x (unclamped) on the 4 tap rows, interpolated along y.
-fn column(rows: vec4<u32>, wy: vec4<f32>, x: i32) -> f32 {
-    let c = clamped(x, p.in_w);
-    return dot(wy, vec4<f32>(src[rows.x + c], src[rows.y + c], src[rows.z + c], src[rows.w + c]));
-}
 
 // Outputs at least as wide as the input (see the top): one invocation per
 // OUTPUTS adjacent outputs of a row.
@@ -98,21 +107,14 @@ fn bicubic_up(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
     }
     let x0 = (i % per_row) * OUTPUTS;
     let row = i / per_row;
-    let ty = taps(row % p.out_h, p.scale_y);
-    let base = (row / p.out_h) * p.in_h;
-    let rows = vec4<u32>(
-        (base + clamped(ty.first, p.in_h)) * p.in_w,
-        (base + clamped(ty.first + 1, p.in_h)) * p.in_w,
-        (base + clamped(ty.first + 2, p.in_h)) * p.in_w,
-        (base + clamped(ty.first + 3, p.in_h)) * p.in_w,
-    );
+    let rows = tap_rows(row);
     // columns first .. first + 3 of the last output; the fourth comes with each output
     var first = taps(x0, p.scale_x).first;
-    var window = vec4<f32>(column(rows, ty.w, first), column(rows, ty.w, first + 1), column(rows, ty.w, first + 2), 0.0);
+    var window = vec4<f32>(column(rows, first), column(rows, first + 1), column(rows, first + 2), 0.0);
     let end = min(x0 + OUTPUTS, p.out_w);
     for (var x = x0; x < end; x++) {
         let tx = taps(x, p.scale_x);
-        let next = column(rows, ty.w, tx.first + 3);
+        let next = column(rows, tx.first + 3);
         window = select(vec4<f32>(window.xyz, next), vec4<f32>(window.yzw, next), tx.first != first);
         first = tx.first;
         dst[row * p.out_w + x] = dot(tx.w, window);

@@ -256,11 +256,11 @@ fn forward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     var b3 = vec4<f32>(0.0);
     if q.valid {
         let image = q.image * p.height;
+        let row = p.width * quads_padded();
+        let none = Column(NO_COLUMN, vec4<f32>(0.0), vec4<f32>(0.0));
         for (var iy = 0u; iy < q.grid_h; iy++) {
             let ty = taps(sample_at(q.start_y, q.bin_h, q.grid_h, by, iy), p.height);
-            let row = p.width * quads_padded();
             let rows = Rows((image + ty.lo) * row + quad, (image + ty.hi) * row + quad, ty.w_lo, ty.w_hi);
-            let none = Column(NO_COLUMN, vec4<f32>(0.0), vec4<f32>(0.0));
             var w = Window(none, none);
             b0 += bin_row(q, bx, rows, &w);
             b1 += bin_row(q, bx + 1u, rows, &w);

@@ -126,11 +126,11 @@ pub fn roi_align(features: &Tensor, boxes: &Tensor, spec: &RoiAlignSpec) -> Resu
     features.expect_dtype(op, DType::F32)?;
     let dims = features.dims4(op)?;
     let p = params(op, dims, boxes, spec, ChannelsLast::Features)?;
-    let [n, c, h, w] = dims;
+    let c = dims[1];
     let [r, ph, pw] = [boxes.shape()[0], spec.output[0], spec.output[1]];
     let gpu = features.gpu();
     let out = Tensor::empty(gpu, op, &[r, c, ph, pw], DType::F32)?;
-    let channels_last = channels_last_buffer(gpu, op, n * h * w, c)?;
+    let channels_last = channels_last_buffer(gpu, op, &p)?;
     let tensors = [features, boxes, &out, &channels_last];
     dispatch("channels_last", &p, &tensors, channels_last.numel() / 4)?;
     // one invocation per 4 bins of a row and 4 channels
@@ -168,7 +168,7 @@ pub fn roi_align_backward(
     let footprints = Tensor::empty(gpu, op, &[rois + n, 4], DType::U32)?;
     let table = rois * (ph * h + pw * w);
     let weights = Tensor::empty(gpu, op, &[table], DType::F32)?;
-    let channels_last = channels_last_buffer(gpu, op, rois * ph * pw, c)?;
+    let channels_last = channels_last_buffer(gpu, op, &p)?;
     let tensors = [grad, boxes, &out, &channels_last, &footprints, &weights];
     dispatch("footprint", &p, &tensors, rois + n)?;
     dispatch("axis_weights", &p, &tensors, table)?;
@@ -178,10 +178,16 @@ pub fn roi_align_backward(
     Ok(out)
 }
 
-/// [pixels, C rounded up to 8]: whole vec4s for the forward, two per
-/// invocation of the backward's gather.
-fn channels_last_buffer(gpu: &Gpu, op: &'static str, pixels: usize, c: usize) -> Result<Tensor> {
-    Tensor::empty(gpu, op, &[pixels * c.next_multiple_of(8)], DType::F32)
+/// The channels_last pass's output, [outer * plane, C rounded up to 8]:
+/// whole vec4s for the forward, two per invocation of the backward's gather.
+fn channels_last_buffer(gpu: &Gpu, op: &'static str, p: &Params) -> Result<Tensor> {
+    let padded = p.channels.next_multiple_of(8) as usize;
+    Tensor::empty(
+        gpu,
+        op,
+        &[p.outer as usize * p.plane as usize * padded],
+        DType::F32,
+    )
 }
 
 /// Uploads boxes (batch_index, x1, y1, x2, y2) after checking on the host what
