@@ -8,8 +8,10 @@ use std::time::Duration;
 mod common;
 use common::*;
 
+use criterion::measurement::WallTime;
 use criterion::{
-    criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode, Throughput,
+    criterion_group, criterion_main, BenchmarkGroup, BenchmarkId, Criterion, SamplingMode,
+    Throughput,
 };
 use rope_gpu::autograd::Var;
 use rope_gpu::ops::batch_norm::{batch_stats, normalize, normalize_backward};
@@ -18,6 +20,10 @@ use rope_gpu::ops::conv2d::{
 };
 use rope_gpu::ops::matmul::matmul;
 use rope_gpu::ops::reduce::{channel_sum, Term};
+use rope_gpu::ops::resize::{
+    bilinear, bilinear_backward, upsample_nearest, upsample_nearest_backward,
+};
+use rope_gpu::Gpu;
 
 fn conv_benches(c: &mut Criterion) {
     let gpu = gpu();
@@ -146,7 +152,40 @@ fn memory_benches(c: &mut Criterion) {
             drop(normalize_backward(&gy, &x, &gamma, &stats).unwrap())
         }))
     });
+    resize_benches(&mut g, &gpu);
     g.finish();
+}
+
+/// Up-sampling at ROPE's shapes: HRNet-W32's fusion of its second branch
+/// into the first (nearest x2, batch 6) and the keypoint heads' bilinear x2
+/// (56 -> 112 for 64 RoIs). Bytes: the small side once, the large side once.
+fn resize_benches(g: &mut BenchmarkGroup<WallTime>, gpu: &Gpu) {
+    let fusion = random(gpu, &[6, 64, 60, 80], 14);
+    let fusion_grad = random(gpu, &[6, 64, 120, 160], 15);
+    g.throughput(Throughput::Bytes((fusion.numel() * 4 * 5) as u64));
+    g.bench_function("upsample_nearest x2 6x64x60x80", |bch| {
+        bch.iter_custom(timed(gpu, &mut || {
+            drop(upsample_nearest(&fusion, 2).unwrap())
+        }))
+    });
+    g.bench_function("upsample_nearest x2 backward 6x64x60x80", |bch| {
+        bch.iter_custom(timed(gpu, &mut || {
+            drop(upsample_nearest_backward(&fusion_grad, 2).unwrap())
+        }))
+    });
+    let logits = random(gpu, &[64, 11, 56, 56], 16);
+    let logits_grad = random(gpu, &[64, 11, 112, 112], 17);
+    g.throughput(Throughput::Bytes((logits.numel() * 4 * 5) as u64));
+    g.bench_function("bilinear x2 64x11x56x56", |bch| {
+        bch.iter_custom(timed(gpu, &mut || {
+            drop(bilinear(&logits, [112, 112]).unwrap())
+        }))
+    });
+    g.bench_function("bilinear x2 backward 64x11x56x56", |bch| {
+        bch.iter_custom(timed(gpu, &mut || {
+            drop(bilinear_backward(&logits_grad, [56, 56]).unwrap())
+        }))
+    });
 }
 
 criterion_group!(benches, conv_benches, matmul_benches, memory_benches);

@@ -65,8 +65,13 @@ fn nearest_upsampling_and_gradient_match_reference() {
 fn bilinear_resize_and_gradient_match_reference() {
     let gpu = gpu();
     let mut r = rng(31);
-    // up x2 (ROPE's 56 -> 112), odd up, down, mixed, to 1x1 and from 1x1
+    // up x2 by the doubling kernels (widths multiple of 4: one quad, a single
+    // row, interior quads), up x2 by the general kernel (odd width), odd up,
+    // down, mixed, to 1x1 and from 1x1
     for (n, c, h, w, oh, ow) in [
+        (3, 2, 5, 4, 10, 8),
+        (1, 1, 1, 8, 2, 16),
+        (2, 3, 6, 12, 12, 24),
         (2, 3, 7, 7, 14, 14),
         (1, 2, 5, 3, 13, 7),
         (2, 1, 9, 11, 4, 5),

@@ -3,6 +3,9 @@
 // - bilinear with align_corners = false to any size, torch's source-index rule
 //   (src = (dst + 0.5) * in / out - 0.5, clamped at 0).
 // Backward passes gather, per input pixel, the output pixels that sampled it.
+// Bilinear doubling (ROPE's 56 -> 112) has its own pair of entry points: its
+// weights are constant (1/4, 3/4) and each invocation covers 4 input columns
+// of one input row, so neighbouring outputs share their loads.
 
 struct Params {
     planes: u32,
@@ -18,6 +21,8 @@ struct Params {
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> src: array<f32>;
 @group(0) @binding(2) var<storage, read_write> dst: array<f32>;
+// the doubling kernels' view of dst: widths there are multiples of 4
+@group(0) @binding(2) var<storage, read_write> dst4: array<vec4<f32>>;
 
 fn linear_id(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
     return gid.x + gid.y * groups.x * 256u;
@@ -119,4 +124,85 @@ fn bilinear_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         }
     }
     dst[i] = acc;
+}
+
+// Doubling: invocation i covers input row `row` (of all planes' rows) and
+// input columns 4q..4q+3; in_w is a multiple of 4.
+struct Quad {
+    row: u32,
+    y: u32,
+    q: u32,
+}
+
+fn quad(i: u32) -> Quad {
+    let quads = p.in_w / 4u;
+    let row = i / quads;
+    return Quad(row, row % p.in_h, i % quads);
+}
+
+// An input row's 4 columns of quad q and their clamped neighbours (x = -1..4)
+// doubled: outputs 8q..8q+7 as two vec4s. out[2k] = (in[k-1] + 3 in[k]) / 4,
+// out[2k+1] = (3 in[k] + in[k+1]) / 4, indices clamped: torch's
+// align_corners = false taps at scale 1/2.
+fn doubled_row(row: u32, q: u32) -> array<vec4<f32>, 2> {
+    let at = row * p.in_w + 4u * q;
+    let left = select(at, at - 1u, q > 0u);
+    let right = select(at + 3u, at + 4u, 4u * q + 4u < p.in_w);
+    let v = array<f32, 6>(src[left], src[at], src[at + 1u], src[at + 2u], src[at + 3u], src[right]);
+    return array<vec4<f32>, 2>(
+        vec4<f32>(0.25 * v[0] + 0.75 * v[1], 0.75 * v[1] + 0.25 * v[2], 0.25 * v[1] + 0.75 * v[2], 0.75 * v[2] + 0.25 * v[3]),
+        vec4<f32>(0.25 * v[2] + 0.75 * v[3], 0.75 * v[3] + 0.25 * v[4], 0.25 * v[3] + 0.75 * v[4], 0.75 * v[4] + 0.25 * v[5]),
+    );
+}
+
+@compute @workgroup_size(256)
+fn bilinear_double(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = linear_id(gid, groups);
+    if i >= p.planes * p.in_h * (p.in_w / 4u) {
+        return;
+    }
+    let t = quad(i);
+    let above = doubled_row(select(t.row, t.row - 1u, t.y > 0u), t.q);
+    let middle = doubled_row(t.row, t.q);
+    let below = doubled_row(select(t.row, t.row + 1u, t.y + 1u < p.in_h), t.q);
+    // output rows 2y and 2y + 1 of the plane; out_w = 2 in_w
+    let plane = t.row / p.in_h;
+    let top = ((plane * p.out_h + 2u * t.y) * p.out_w) / 4u + 2u * t.q;
+    let bottom = top + p.out_w / 4u;
+    dst4[top] = 0.25 * above[0] + 0.75 * middle[0];
+    dst4[top + 1u] = 0.25 * above[1] + 0.75 * middle[1];
+    dst4[bottom] = 0.75 * middle[0] + 0.25 * below[0];
+    dst4[bottom + 1u] = 0.75 * middle[1] + 0.25 * below[1];
+}
+
+// One gradient row (of out_w = 2 in_w) folded onto input columns 4q..4q+3:
+// in[k] takes out[2k-1] / 4 + 3 out[2k] / 4 + 3 out[2k+1] / 4 + out[2k+2] / 4,
+// the ends clamped as the forward clamps them.
+fn folded_row(grad_row: u32, q: u32) -> vec4<f32> {
+    let at = grad_row * p.out_w + 8u * q;
+    let left = select(at, at - 1u, q > 0u);
+    let right = select(at + 7u, at + 8u, 8u * q + 8u < p.out_w);
+    let g = array<f32, 10>(src[left], src[at], src[at + 1u], src[at + 2u], src[at + 3u], src[at + 4u], src[at + 5u], src[at + 6u], src[at + 7u], src[right]);
+    return vec4<f32>(
+        0.25 * (g[0] + g[3]) + 0.75 * (g[1] + g[2]),
+        0.25 * (g[2] + g[5]) + 0.75 * (g[3] + g[4]),
+        0.25 * (g[4] + g[7]) + 0.75 * (g[5] + g[6]),
+        0.25 * (g[6] + g[9]) + 0.75 * (g[7] + g[8]),
+    );
+}
+
+// src is the output gradient; dst4 the input gradient
+@compute @workgroup_size(256)
+fn bilinear_double_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = linear_id(gid, groups);
+    if i >= p.planes * p.in_h * (p.in_w / 4u) {
+        return;
+    }
+    let t = quad(i);
+    // gradient rows 2y-1 .. 2y+2 of the plane, clamped
+    let first = (t.row / p.in_h) * p.out_h;
+    let y = first + 2u * t.y;
+    let above = select(y, y - 1u, t.y > 0u);
+    let below = select(y + 1u, y + 2u, t.y + 1u < p.in_h);
+    dst4[i] = 0.25 * (folded_row(above, t.q) + folded_row(below, t.q)) + 0.75 * (folded_row(y, t.q) + folded_row(y + 1u, t.q));
 }

@@ -1,5 +1,6 @@
 //! Nearest integer up-sampling and bilinear resize (align_corners = false), with
-//! their gradients, on NCHW tensors.
+//! their gradients, on NCHW tensors. Bilinear doubling, when the input width
+//! is a multiple of 4, runs kernels of its own (4 input columns per invocation).
 
 use crate::error::{shape_err, Result};
 use crate::ops::{dim, launch, per_element};
@@ -39,10 +40,23 @@ fn params(
     })
 }
 
-fn run(entry: &'static str, x: &Tensor, p: Params, out_shape: [usize; 4]) -> Result<Tensor> {
+/// Whether `small` -> `large` is a doubling the doubling kernels take.
+fn doubles(small: [usize; 2], large: [usize; 2]) -> bool {
+    large == [2 * small[0], 2 * small[1]] && small[1] % 4 == 0
+}
+
+/// Runs `entry` with one invocation per output element, or per `per`
+/// output elements.
+fn run(
+    entry: &'static str,
+    x: &Tensor,
+    p: Params,
+    out_shape: [usize; 4],
+    per: usize,
+) -> Result<Tensor> {
     x.expect_dtype(entry, DType::F32)?;
     let out = Tensor::empty(x.gpu(), entry, &out_shape, DType::F32)?;
-    let count = out.numel();
+    let count = out.numel() / per;
     launch(
         x.gpu(),
         &shaders::RESIZE,
@@ -62,7 +76,7 @@ pub fn upsample_nearest(x: &Tensor, factor: usize) -> Result<Tensor> {
         return shape_err(op, "factor must be positive");
     }
     let p = params(op, n, c, [h, w], [h * factor, w * factor], factor)?;
-    run("nearest", x, p, [n, c, h * factor, w * factor])
+    run("nearest", x, p, [n, c, h * factor, w * factor], 1)
 }
 
 /// Gradient of `upsample_nearest`: sums each factor x factor block.
@@ -81,6 +95,7 @@ pub fn upsample_nearest_backward(grad: &Tensor, factor: usize) -> Result<Tensor>
         grad,
         params(op, n, c, [h, w], [oh, ow], factor)?,
         [n, c, h, w],
+        1,
     )
 }
 
@@ -91,11 +106,17 @@ pub fn bilinear(x: &Tensor, size: [usize; 2]) -> Result<Tensor> {
     if size.contains(&0) {
         return shape_err(op, format!("output size {size:?}"));
     }
+    let (entry, per) = if doubles([h, w], size) {
+        ("bilinear_double", 16)
+    } else {
+        ("bilinear", 1)
+    };
     run(
-        "bilinear",
+        entry,
         x,
         params(op, n, c, [h, w], size, 1)?,
         [n, c, size[0], size[1]],
+        per,
     )
 }
 
@@ -106,10 +127,16 @@ pub fn bilinear_backward(grad: &Tensor, input: [usize; 2]) -> Result<Tensor> {
     if input.contains(&0) {
         return shape_err(op, format!("input size {input:?}"));
     }
+    let (entry, per) = if doubles(input, [oh, ow]) {
+        ("bilinear_double_backward", 4)
+    } else {
+        ("bilinear_backward", 1)
+    };
     run(
-        "bilinear_backward",
+        entry,
         grad,
         params(op, n, c, input, [oh, ow], 1)?,
         [n, c, input[0], input[1]],
+        per,
     )
 }
