@@ -42,7 +42,7 @@ fn params(
 
 /// Whether `small` -> `large` is a doubling the doubling kernels take.
 fn doubles(small: [usize; 2], large: [usize; 2]) -> bool {
-    large == [2 * small[0], 2 * small[1]] && small[1] % 4 == 0
+    large == [2 * small[0], 2 * small[1]] && small[1].is_multiple_of(4)
 }
 
 /// Runs `entry` with one invocation per output element, or per `per`
