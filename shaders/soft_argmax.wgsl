@@ -88,18 +88,27 @@ fn soft_argmax4(@builtin(local_invocation_index) lane: u32, @builtin(workgroup_i
     let map = map_id(wg, groups, p.maps);
     let size4 = p.h * p.w / 4u;
     let base4 = map.index * size4;
-    let top = map_max4(lane, base4, size4);
+    // One pass (a second read of the map costs as much as everything else):
+    // each lane keeps its sums relative to its running max, rescaled when a
+    // vec4 raises it, and the lanes meet at the map's max.
+    let first = logit4(base4);
+    var top = max(max(first.x, first.y), max(first.z, first.w));
     var ax = vec4<f32>(0.0);
     var ay = vec4<f32>(0.0);
     var sum = vec4<f32>(0.0);
     for (var i = lane; i < size4; i += LANES) {
-        let e = exp(logit4(base4 + i) - top);
+        let v = logit4(base4 + i);
+        let raised = max(top, max(max(v.x, v.y), max(v.z, v.w)));
+        let rescale = exp(top - raised);
+        top = raised;
+        let e = exp(v - top);
         let c = centres4(i);
-        ax += e * c[0];
-        ay += e * c[1];
-        sum += e;
+        ax = ax * rescale + e * c[0];
+        ay = ay * rescale + e * c[1];
+        sum = sum * rescale + e;
     }
-    store_expectation(lane, map, vec3<f32>(total(ax), total(ay), total(sum)));
+    let rescale = exp(top - workgroup_max(lane, top));
+    store_expectation(lane, map, rescale * vec3<f32>(total(ax), total(ay), total(sum)));
 }
 
 @compute @workgroup_size(LANES)
