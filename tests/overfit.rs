@@ -1,14 +1,15 @@
 //! Overfitting 8 rendered images of a built-in object with a small config in
-//! 300 steps: every loss part must fall by a large factor (3x) and inference
-//! must detect every image. The images are 320 x 240 (the cpu config's
-//! network resolution, with the camera scaled to match) and go in unscaled,
-//! to keep the test within CI time (7 to 14 minutes on 2 cores).
+//! 300 steps: every loss part must fall by a large factor (3x), inference
+//! must detect every image, and head 1's landmarks must come within 3 px of
+//! the truth on average. The images are 320 x 240 (the cpu config's network
+//! resolution, with the camera scaled to match) and go in unscaled, to keep
+//! the test within CI time (4 to 7 minutes on 2 cores).
 //!
-//! The landmark error reached is printed, not asserted: the target
-//! of 3 px is not met reliably. 300 steps gave 5.8 px (2026-12-14); 600 steps
-//! gave 1.63 px with one build of the kernels and 3.46 px with the next (their
-//! sums differ in order), and 600 steps with the last quarter at a tenth of
-//! the rate 4.41 px (2026-12-15): the heads' JSD is still falling.
+//! The mean is dominated by a few landmarks that are still 12-37 px off (most
+//! are under 1 px). It was 3.9 px (5.8 px with earlier kernels) while the
+//! capped keypoint RoIs were drawn from the positives only, and 1.74 px once
+//! the GT box was always one of them (2026-12-16; 2.34 px with the images of
+//! seed 22 instead of 21).
 
 use std::collections::BTreeMap;
 
@@ -136,6 +137,7 @@ fn eight_images_are_overfitted_every_loss_part_falls() {
     }
     let mean = errors.iter().sum::<f64>() / errors.len() as f64;
     eprintln!("mean landmark error {mean:.2} px");
+    assert!(mean < 3.0, "mean landmark error {mean:.2} px");
     // Box regression starts near 0 (the first positives are mostly the GT
     // boxes themselves) and rises as the RPN finds the object: it must fall
     // from its peak. Every other part falls from its first value.

@@ -11,7 +11,7 @@ use crate::data::targets::{roi_targets, GRID};
 use crate::error::Result;
 use crate::geometry::boxes::BoxXyxy;
 use crate::model::input::NetworkInput;
-use crate::model::proposals::{box_head_targets, rpn_targets};
+use crate::model::proposals::{box_head_targets, rpn_targets, BoxHeadSample};
 use crate::model::rope::{Rope, BOX_POOL, KEYPOINT_POOL};
 use crate::model::rpn::indexed;
 use crate::ops::det_loss::Reduction;
@@ -171,19 +171,18 @@ impl Rope {
             ));
         }
         let total: usize = samples.iter().map(|s| s.len()).sum();
+        let cap = self.config.keypoints.rois_per_image;
         for (i, sample) in samples.iter_mut().enumerate() {
             sample.normalise_over(total);
-            let cap = self.config.keypoints.rois_per_image.unwrap_or(usize::MAX);
             for (k, roi) in sample.rois.iter().enumerate() {
-                let indexed = indexed(i, roi);
-                rois.push(indexed);
+                rois.push(indexed(i, roi));
                 labels.push(sample.labels[k]);
                 regression.push(sample.regression[k]);
                 regression_weight.push(sample.box_weight[k]);
-                if sample.labels[k] == 1 && keypoint_gt.iter().filter(|&&g| g == i).count() < cap {
-                    keypoint_rois.push(indexed);
-                    keypoint_gt.push(i);
-                }
+            }
+            for roi in keypoint_boxes(sample, &targets[i].bbox, cap) {
+                keypoint_rois.push(indexed(i, &roi));
+                keypoint_gt.push(i);
             }
         }
         let r = rois.len();
@@ -250,5 +249,60 @@ impl Rope {
             ));
         }
         Ok(Losses { parts })
+    }
+}
+
+/// The keypoint heads' RoIs of one image: all sampled positives (torchvision),
+/// or with a cap the GT box and then sampled positives. Uncapped, with the
+/// spec's 128 positives per image, the appended GT box is nearly always among
+/// them; a cap of a few would mostly drop it, and it is the one RoI that holds
+/// every landmark (the others cut off landmarks near the box edges, which then
+/// go unsupervised).
+fn keypoint_boxes(sample: &BoxHeadSample, gt: &BoxXyxy, cap: Option<usize>) -> Vec<BoxXyxy> {
+    let positives = sample
+        .rois
+        .iter()
+        .zip(&sample.labels)
+        .filter(|(_, &label)| label == 1)
+        .map(|(roi, _)| *roi);
+    match cap {
+        None => positives.collect(),
+        Some(cap) => std::iter::once(*gt)
+            .chain(positives.filter(|roi| roi != gt))
+            .take(cap)
+            .collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(rois: &[BoxXyxy], labels: &[u32]) -> BoxHeadSample {
+        let n = rois.len();
+        BoxHeadSample {
+            rois: rois.to_vec(),
+            labels: labels.to_vec(),
+            regression: vec![[0.0; 4]; n],
+            matched_gt: labels.iter().map(|&l| (l == 1).then_some(0)).collect(),
+            num_positive: labels.iter().filter(|&&l| l == 1).count(),
+            class_weight: vec![1.0; n],
+            box_weight: vec![1.0; n],
+        }
+    }
+
+    #[test]
+    fn a_cap_keeps_the_gt_box_first_and_no_negatives() {
+        let gt = [10.0, 10.0, 50.0, 60.0];
+        let (a, b, neg) = ([12.0, 8.0, 47.0, 55.0], [9.0, 14.0, 52.0, 63.0], [0.0; 4]);
+        // GT not drawn: it comes first anyway
+        let s = sample(&[a, b, neg], &[1, 1, 0]);
+        assert_eq!(keypoint_boxes(&s, &gt, Some(2)), [gt, a]);
+        assert_eq!(keypoint_boxes(&s, &gt, None), [a, b]);
+        // GT drawn after another positive: first, and once
+        let s = sample(&[a, gt, b, neg], &[1, 1, 1, 0]);
+        assert_eq!(keypoint_boxes(&s, &gt, Some(2)), [gt, a]);
+        assert_eq!(keypoint_boxes(&s, &gt, Some(8)), [gt, a, b]);
+        assert_eq!(keypoint_boxes(&s, &gt, None), [a, gt, b]);
     }
 }
