@@ -37,11 +37,17 @@ fn bilinear_ref(x: &[f64], planes: usize, h: usize, w: usize, oh: usize, ow: usi
 fn nearest_upsampling_and_gradient_match_reference() {
     let gpu = gpu();
     let mut r = rng(30);
+    // the vec4 forward takes output widths of multiples of 4 at factors 2, 4
+    // and 8 (the 3rd, 4th, 5th and last shapes), the vec4 backward input
+    // widths of multiples of 4 (the last three, factor 3 among them)
     for (n, c, h, w, f) in [
         (1, 1, 1, 1, 2),
         (2, 3, 5, 7, 2),
         (1, 4, 3, 2, 4),
         (3, 2, 6, 5, 8),
+        (2, 3, 5, 8, 2),
+        (1, 2, 3, 4, 3),
+        (3, 1, 2, 12, 4),
     ] {
         let x = random(&mut r, n * c * h * w);
         let g = random(&mut r, n * c * h * w * f * f);

@@ -3,6 +3,9 @@
 // - bilinear with align_corners = false to any size, torch's source-index rule
 //   (src = (dst + 0.5) * in / out - 0.5, clamped at 0).
 // Backward passes gather, per input pixel, the output pixels that sampled it.
+// Where widths allow, an invocation covers 4 adjacent columns (vec4 stores):
+// lavapipe has no vector integer division, so per-element index arithmetic
+// costs more than the loads.
 // Bilinear doubling (ROPE's 56 -> 112) has its own pair of entry points: its
 // weights are constant (1/4, 3/4) and each invocation covers 4 input columns
 // of one input row, so neighbouring outputs share their loads.
@@ -21,7 +24,7 @@ struct Params {
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> src: array<f32>;
 @group(0) @binding(2) var<storage, read_write> dst: array<f32>;
-// the doubling kernels' view of dst: widths there are multiples of 4
+// the vec4 kernels' view of dst: widths there are multiples of 4
 @group(0) @binding(2) var<storage, read_write> dst4: array<vec4<f32>>;
 
 fn linear_id(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
@@ -57,6 +60,47 @@ fn nearest_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_
         }
     }
     dst[i] = acc;
+}
+
+// Nearest up-sampling a vec4 of outputs at a time (out_w a multiple of 4, and
+// factor 2 or a multiple of 4, so a vec4 comes from at most two inputs),
+// stored on each of the factor output rows: a fifth of the index arithmetic.
+@compute @workgroup_size(256)
+fn nearest4(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = linear_id(gid, groups);
+    let quads = p.out_w / 4u;
+    if i >= p.planes * p.in_h * quads {
+        return;
+    }
+    // row: plane * in_h + y, whose output rows are factor * row + r
+    let row = i / quads;
+    let q = i % quads;
+    let a = src[row * p.in_w + (4u * q) / p.factor];
+    let b = src[row * p.in_w + (4u * q + 2u) / p.factor];
+    let v = vec4<f32>(a, a, b, b);
+    for (var r = 0u; r < p.factor; r++) {
+        dst4[(row * p.factor + r) * quads + q] = v;
+    }
+}
+
+// nearest_backward for 4 input columns at a time (in_w a multiple of 4)
+@compute @workgroup_size(256)
+fn nearest_backward4(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = linear_id(gid, groups);
+    let quads = p.in_w / 4u;
+    if i >= p.planes * p.in_h * quads {
+        return;
+    }
+    let row = i / quads;
+    let f = p.factor;
+    var acc = vec4<f32>(0.0);
+    for (var a = 0u; a < f; a++) {
+        let at = (row * f + a) * p.out_w + 4u * (i % quads) * f;
+        for (var b = 0u; b < f; b++) {
+            acc += vec4<f32>(src[at + b], src[at + f + b], src[at + 2u * f + b], src[at + 3u * f + b]);
+        }
+    }
+    dst4[i] = acc;
 }
 
 struct Taps {

@@ -1,6 +1,7 @@
 //! Nearest integer up-sampling and bilinear resize (align_corners = false), with
-//! their gradients, on NCHW tensors. Bilinear doubling, when the input width
-//! is a multiple of 4, runs kernels of its own (4 input columns per invocation).
+//! their gradients, on NCHW tensors. Where the widths are multiples of 4, the
+//! kernels work on 4 adjacent columns per invocation; bilinear doubling has
+//! kernels of its own.
 
 use crate::error::{shape_err, Result};
 use crate::ops::{dim, launch, per_element};
@@ -76,7 +77,13 @@ pub fn upsample_nearest(x: &Tensor, factor: usize) -> Result<Tensor> {
         return shape_err(op, "factor must be positive");
     }
     let p = params(op, n, c, [h, w], [h * factor, w * factor], factor)?;
-    run("nearest", x, p, [n, c, h * factor, w * factor], 1)
+    let (entry, per) =
+        if (w * factor).is_multiple_of(4) && (factor == 2 || factor.is_multiple_of(4)) {
+            ("nearest4", 4 * factor)
+        } else {
+            ("nearest", 1)
+        };
+    run(entry, x, p, [n, c, h * factor, w * factor], per)
 }
 
 /// Gradient of `upsample_nearest`: sums each factor x factor block.
@@ -90,12 +97,17 @@ pub fn upsample_nearest_backward(grad: &Tensor, factor: usize) -> Result<Tensor>
         );
     }
     let (h, w) = (oh / factor, ow / factor);
+    let (entry, per) = if w.is_multiple_of(4) {
+        ("nearest_backward4", 4)
+    } else {
+        ("nearest_backward", 1)
+    };
     run(
-        "nearest_backward",
+        entry,
         grad,
         params(op, n, c, [h, w], [oh, ow], factor)?,
         [n, c, h, w],
-        1,
+        per,
     )
 }
 
