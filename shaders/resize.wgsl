@@ -62,45 +62,54 @@ fn nearest_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_
     dst[i] = acc;
 }
 
+// The vec4 kernels' invocation i covers input row `row` (of all planes'
+// rows, y within its plane) and columns 4q..4q+3 of a row of `quads` vec4s.
+struct Quad {
+    row: u32,
+    y: u32,
+    q: u32,
+}
+
+fn quad(i: u32, quads: u32) -> Quad {
+    let row = i / quads;
+    return Quad(row, row % p.in_h, i % quads);
+}
+
 // Nearest up-sampling a vec4 of outputs at a time (out_w a multiple of 4, and
 // factor 2 or a multiple of 4, so a vec4 comes from at most two inputs),
 // stored on each of the factor output rows: a fifth of the index arithmetic.
 @compute @workgroup_size(256)
 fn nearest4(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = linear_id(gid, groups);
     let quads = p.out_w / 4u;
-    if i >= p.planes * p.in_h * quads {
+    let t = quad(linear_id(gid, groups), quads);
+    if t.row >= p.planes * p.in_h {
         return;
     }
-    // row: plane * in_h + y, whose output rows are factor * row + r
-    let row = i / quads;
-    let q = i % quads;
-    let a = src[row * p.in_w + (4u * q) / p.factor];
-    let b = src[row * p.in_w + (4u * q + 2u) / p.factor];
+    // the output rows of input row t.row are factor * t.row + r
+    let a = src[t.row * p.in_w + (4u * t.q) / p.factor];
+    let b = src[t.row * p.in_w + (4u * t.q + 2u) / p.factor];
     let v = vec4<f32>(a, a, b, b);
     for (var r = 0u; r < p.factor; r++) {
-        dst4[(row * p.factor + r) * quads + q] = v;
+        dst4[(t.row * p.factor + r) * quads + t.q] = v;
     }
 }
 
 // nearest_backward for 4 input columns at a time (in_w a multiple of 4)
 @compute @workgroup_size(256)
 fn nearest_backward4(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = linear_id(gid, groups);
-    let quads = p.in_w / 4u;
-    if i >= p.planes * p.in_h * quads {
+    let t = quad(linear_id(gid, groups), p.in_w / 4u);
+    if t.row >= p.planes * p.in_h {
         return;
     }
-    let row = i / quads;
     let f = p.factor;
     var acc = vec4<f32>(0.0);
     for (var a = 0u; a < f; a++) {
-        let at = (row * f + a) * p.out_w + 4u * (i % quads) * f;
+        let at = (t.row * f + a) * p.out_w + 4u * t.q * f;
         for (var b = 0u; b < f; b++) {
             acc += vec4<f32>(src[at + b], src[at + f + b], src[at + 2u * f + b], src[at + 3u * f + b]);
         }
     }
-    dst4[i] = acc;
+    dst4[t.row * (p.in_w / 4u) + t.q] = acc;
 }
 
 struct Taps {
@@ -170,21 +179,7 @@ fn bilinear_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     dst[i] = acc;
 }
 
-// Doubling: invocation i covers input row `row` (of all planes' rows) and
-// input columns 4q..4q+3; in_w is a multiple of 4.
-struct Quad {
-    row: u32,
-    y: u32,
-    q: u32,
-}
-
-fn quad(i: u32) -> Quad {
-    let quads = p.in_w / 4u;
-    let row = i / quads;
-    return Quad(row, row % p.in_h, i % quads);
-}
-
-// An input row's 4 columns of quad q and their clamped neighbours (x = -1..4)
+// Bilinear doubling, in_w a multiple of 4. An input row's 4 columns of quad q and their clamped neighbours (x = -1..4)
 // doubled: outputs 8q..8q+7 as two vec4s. out[2k] = (in[k-1] + 3 in[k]) / 4,
 // out[2k+1] = (3 in[k] + in[k+1]) / 4, indices clamped: torch's
 // align_corners = false taps at scale 1/2.
@@ -201,11 +196,10 @@ fn doubled_row(row: u32, q: u32) -> array<vec4<f32>, 2> {
 
 @compute @workgroup_size(256)
 fn bilinear_double(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = linear_id(gid, groups);
-    if i >= p.planes * p.in_h * (p.in_w / 4u) {
+    let t = quad(linear_id(gid, groups), p.in_w / 4u);
+    if t.row >= p.planes * p.in_h {
         return;
     }
-    let t = quad(i);
     let above = doubled_row(select(t.row, t.row - 1u, t.y > 0u), t.q);
     let middle = doubled_row(t.row, t.q);
     let below = doubled_row(select(t.row, t.row + 1u, t.y + 1u < p.in_h), t.q);
@@ -238,15 +232,14 @@ fn folded_row(grad_row: u32, q: u32) -> vec4<f32> {
 // src is the output gradient; dst4 the input gradient
 @compute @workgroup_size(256)
 fn bilinear_double_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = linear_id(gid, groups);
-    if i >= p.planes * p.in_h * (p.in_w / 4u) {
+    let t = quad(linear_id(gid, groups), p.in_w / 4u);
+    if t.row >= p.planes * p.in_h {
         return;
     }
-    let t = quad(i);
     // gradient rows 2y-1 .. 2y+2 of the plane, clamped
     let first = (t.row / p.in_h) * p.out_h;
     let y = first + 2u * t.y;
     let above = select(y, y - 1u, t.y > 0u);
     let below = select(y + 1u, y + 2u, t.y + 1u < p.in_h);
-    dst4[i] = 0.25 * (folded_row(above, t.q) + folded_row(below, t.q)) + 0.75 * (folded_row(y, t.q) + folded_row(y + 1u, t.q));
+    dst4[t.row * (p.in_w / 4u) + t.q] = 0.25 * (folded_row(above, t.q) + folded_row(below, t.q)) + 0.75 * (folded_row(y, t.q) + folded_row(y + 1u, t.q));
 }
