@@ -179,7 +179,9 @@ fn bilinear_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     dst[i] = acc;
 }
 
-// Bilinear doubling, in_w a multiple of 4. An input row's 4 columns of quad q and their clamped neighbours (x = -1..4)
+// Bilinear doubling (in_w a multiple of 4; out_h = 2 in_h, so input row t.row
+// has output rows 2 t.row and 2 t.row + 1 over all planes).
+// An input row's 4 columns of quad q and their clamped neighbours (x = -1..4)
 // doubled: outputs 8q..8q+7 as two vec4s. out[2k] = (in[k-1] + 3 in[k]) / 4,
 // out[2k+1] = (3 in[k] + in[k+1]) / 4, indices clamped: torch's
 // align_corners = false taps at scale 1/2.
@@ -203,9 +205,7 @@ fn bilinear_double(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_w
     let above = doubled_row(select(t.row, t.row - 1u, t.y > 0u), t.q);
     let middle = doubled_row(t.row, t.q);
     let below = doubled_row(select(t.row, t.row + 1u, t.y + 1u < p.in_h), t.q);
-    // output rows 2y and 2y + 1 of the plane; out_w = 2 in_w
-    let plane = t.row / p.in_h;
-    let top = ((plane * p.out_h + 2u * t.y) * p.out_w) / 4u + 2u * t.q;
+    let top = t.row * (p.out_w / 2u) + 2u * t.q;
     let bottom = top + p.out_w / 4u;
     dst4[top] = 0.25 * above[0] + 0.75 * middle[0];
     dst4[top + 1u] = 0.25 * above[1] + 0.75 * middle[1];
@@ -236,9 +236,8 @@ fn bilinear_double_backward(@builtin(global_invocation_id) gid: vec3<u32>, @buil
     if t.row >= p.planes * p.in_h {
         return;
     }
-    // gradient rows 2y-1 .. 2y+2 of the plane, clamped
-    let first = (t.row / p.in_h) * p.out_h;
-    let y = first + 2u * t.y;
+    // gradient rows 2 t.row - 1 .. 2 t.row + 2, clamped within the plane
+    let y = 2u * t.row;
     let above = select(y, y - 1u, t.y > 0u);
     let below = select(y + 1u, y + 2u, t.y + 1u < p.in_h);
     dst4[t.row * (p.in_w / 4u) + t.q] = 0.25 * (folded_row(above, t.q) + folded_row(below, t.q)) + 0.75 * (folded_row(y, t.q) + folded_row(y + 1u, t.q));
