@@ -346,6 +346,26 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&c[&name].1), bits(&a[&name].1), "{name}");
     }
+    // ... also at another input scale (no parameter depends on it), and the
+    // new run's weights then carry the run's config
+    let rescaled = RopeConfig {
+        name: "tiny-at-0.75".into(),
+        input_scale: 0.75,
+        ..RopeConfig::tiny()
+    };
+    let finer = temp("finer");
+    train(
+        &gpu,
+        &TrainOptions {
+            init_weights: Some(weights.clone()),
+            config: rescaled.clone(),
+            steps: 1,
+            ..opts(finer.clone())
+        },
+    )
+    .unwrap();
+    let (saved, _) = Rope::load(&gpu, &finer.join(WEIGHTS_FILE)).unwrap();
+    assert_eq!(saved.config, rescaled);
     let other = TrainOptions {
         init_weights: Some(weights),
         config: RopeConfig {

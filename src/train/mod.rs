@@ -89,14 +89,23 @@ pub const LOG_FILE: &str = "train_log.jsonl";
 /// fractions of the run.
 const MILESTONES: [f64; 3] = [0.3, 0.6, 0.85];
 
-/// `model`, read from `path`, when its config is the run's.
-fn same_config(model: Rope, opts: &TrainOptions, path: &Path) -> Result<Rope> {
-    if model.config != opts.config {
+/// `model`, read from `path`, when its config is the run's. Weights to start
+/// from (`resuming` false) may differ in the config's name and input scale,
+/// which no parameter depends on, so that a model can go on training at
+/// another resolution; it then takes the run's config.
+fn same_config(mut model: Rope, opts: &TrainOptions, path: &Path, resuming: bool) -> Result<Rope> {
+    let mut theirs = model.config.clone();
+    if !resuming {
+        theirs.name.clone_from(&opts.config.name);
+        theirs.input_scale = opts.config.input_scale;
+    }
+    if theirs != opts.config {
         return Err(Error::Training(format!(
             "{}: the file's config differs from --config (and --variant)",
             path.display()
         )));
     }
+    model.config = theirs;
     Ok(model)
 }
 
@@ -168,9 +177,9 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
     let mut pretrained = None;
     let (model, start) = if opts.resume && checkpoint_path.exists() {
         let (model, step, _) = load_checkpoint(gpu, &checkpoint_path, &mut adam)?;
-        (same_config(model, opts, &checkpoint_path)?, step)
+        (same_config(model, opts, &checkpoint_path, true)?, step)
     } else if let Some(path) = &opts.init_weights {
-        (same_config(Rope::load(gpu, path)?.0, opts, path)?, 0)
+        (same_config(Rope::load(gpu, path)?.0, opts, path, false)?, 0)
     } else {
         let model = Rope::new(gpu, &opts.config, opts.seed)?;
         if let Some(path) = &opts.pretrained_backbone {
