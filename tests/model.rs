@@ -346,13 +346,15 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&c[&name].1), bits(&a[&name].1), "{name}");
     }
-    // ... also at another input scale (no parameter depends on it), and the
-    // new run's weights then carry the run's config
-    let rescaled = RopeConfig {
+    // ... also at another input scale and sampling (no parameter depends on
+    // them), and the new run's weights then carry the run's config
+    let mut rescaled = RopeConfig {
         name: "tiny-at-0.75".into(),
         input_scale: 0.75,
         ..RopeConfig::tiny()
     };
+    rescaled.keypoints.rois_per_image = Some(3);
+    rescaled.box_head.batch_per_image = 8;
     let finer = temp("finer");
     train(
         &gpu,
@@ -366,14 +368,20 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     .unwrap();
     let (saved, _) = Rope::load(&gpu, &finer.join(WEIGHTS_FILE)).unwrap();
     assert_eq!(saved.config, rescaled);
-    let other = TrainOptions {
-        init_weights: Some(weights),
-        config: RopeConfig {
-            variant: Variant::Mv1,
-            ..RopeConfig::tiny()
-        },
-        ..opts(temp("other"))
+    // ... but not as another architecture or variant
+    let mut wider = RopeConfig::tiny();
+    wider.keypoints.width += 2;
+    let variant = RopeConfig {
+        variant: Variant::Mv1,
+        ..RopeConfig::tiny()
     };
-    let err = train(&gpu, &other).unwrap_err().to_string();
-    assert!(err.contains("config differs"), "{err}");
+    for config in [wider, variant] {
+        let other = TrainOptions {
+            init_weights: Some(weights.clone()),
+            config,
+            ..opts(temp("other"))
+        };
+        let err = train(&gpu, &other).unwrap_err().to_string();
+        assert!(err.contains("config differs"), "{err}");
+    }
 }

@@ -58,9 +58,9 @@ pub struct TrainArgs {
     pub pretrained_backbone: Option<PathBuf>,
     /// Start the whole model from a weights file of the same config and variant
     /// (what `train` or `export` wrote) with a fresh optimiser and schedule:
-    /// fine-tuning, or training a shipped model further in a new run. The
-    /// config's name and input_scale may differ (going on at another
-    /// resolution). Not used by --resume when the checkpoint exists.
+    /// fine-tuning, or training a shipped model further in a new run. Only
+    /// the architecture and variant must match: the run's name, input_scale
+    /// and sampling sizes apply. Not used by --resume when the checkpoint exists.
     #[arg(long, value_name = "FILE", conflicts_with = "pretrained_backbone")]
     pub init_weights: Option<PathBuf>,
     /// Stop after this many steps of this call (checkpoint written); continue later with --resume.

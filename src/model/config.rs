@@ -95,6 +95,31 @@ fn stage(modules: usize, blocks: usize, widths: &[usize]) -> StageConfig {
 }
 
 impl RopeConfig {
+    /// This config's architecture (every shape and the variant) with `run`'s
+    /// name, input scale, and sampling and NMS sizes, none of which a
+    /// parameter depends on: what a model read with this config may go on
+    /// training as.
+    pub fn with_settings_of(&self, run: &RopeConfig) -> RopeConfig {
+        RopeConfig {
+            backbone: self.backbone.clone(),
+            rpn: RpnConfig {
+                anchor_sizes: self.rpn.anchor_sizes.clone(),
+                aspect_ratios: self.rpn.aspect_ratios.clone(),
+                ..run.rpn.clone()
+            },
+            box_head: BoxHeadConfig {
+                representation: self.box_head.representation,
+                ..run.box_head.clone()
+            },
+            keypoints: KeypointConfig {
+                rois_per_image: run.keypoints.rois_per_image,
+                ..self.keypoints.clone()
+            },
+            variant: self.variant,
+            ..run.clone()
+        }
+    }
+
     /// The paper's network (ROPE-SPEC section 1).
     pub fn faithful() -> Self {
         RopeConfig {

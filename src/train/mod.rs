@@ -90,15 +90,15 @@ pub const LOG_FILE: &str = "train_log.jsonl";
 const MILESTONES: [f64; 3] = [0.3, 0.6, 0.85];
 
 /// `model`, read from `path`, when its config is the run's. Weights to start
-/// from (`resuming` false) may differ in the config's name and input scale,
-/// which no parameter depends on, so that a model can go on training at
-/// another resolution; it then takes the run's config.
+/// from (`resuming` false) need only the same architecture: they go on
+/// training with the run's resolution and sampling (see
+/// [`RopeConfig::with_settings_of`]) and take the run's config.
 fn same_config(mut model: Rope, opts: &TrainOptions, path: &Path, resuming: bool) -> Result<Rope> {
-    let mut theirs = model.config.clone();
-    if !resuming {
-        theirs.name.clone_from(&opts.config.name);
-        theirs.input_scale = opts.config.input_scale;
-    }
+    let theirs = if resuming {
+        model.config.clone()
+    } else {
+        model.config.with_settings_of(&opts.config)
+    };
     if theirs != opts.config {
         return Err(Error::Training(format!(
             "{}: the file's config differs from --config (and --variant)",
