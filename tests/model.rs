@@ -368,14 +368,16 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     .unwrap();
     let (saved, _) = Rope::load(&gpu, &finer.join(WEIGHTS_FILE)).unwrap();
     assert_eq!(saved.config, rescaled);
-    // ... but not as another architecture or variant
+    // ... but not as another architecture, anchor set or variant
     let mut wider = RopeConfig::tiny();
     wider.keypoints.width += 2;
+    let mut anchors = RopeConfig::tiny();
+    anchors.rpn.anchor_sizes = vec![48.0];
     let variant = RopeConfig {
         variant: Variant::Mv1,
         ..RopeConfig::tiny()
     };
-    for config in [wider, variant] {
+    for config in [wider, anchors, variant] {
         let other = TrainOptions {
             init_weights: Some(weights.clone()),
             config,

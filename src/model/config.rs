@@ -95,29 +95,25 @@ fn stage(modules: usize, blocks: usize, widths: &[usize]) -> StageConfig {
 }
 
 impl RopeConfig {
-    /// This config's architecture (every shape and the variant) with `run`'s
-    /// name, input scale, and sampling and NMS sizes, none of which a
-    /// parameter depends on: what a model read with this config may go on
-    /// training as.
+    /// This config with `run`'s name, input scale, and sampling and NMS
+    /// sizes, none of which a parameter depends on: what a model read with
+    /// this config may go on training as. Everything else (shapes, anchors,
+    /// variant, and any field added later) stays this config's.
     pub fn with_settings_of(&self, run: &RopeConfig) -> RopeConfig {
-        RopeConfig {
-            backbone: self.backbone.clone(),
-            rpn: RpnConfig {
-                anchor_sizes: self.rpn.anchor_sizes.clone(),
-                aspect_ratios: self.rpn.aspect_ratios.clone(),
-                ..run.rpn.clone()
-            },
-            box_head: BoxHeadConfig {
-                representation: self.box_head.representation,
-                ..run.box_head.clone()
-            },
-            keypoints: KeypointConfig {
-                rois_per_image: run.keypoints.rois_per_image,
-                ..self.keypoints.clone()
-            },
-            variant: self.variant,
-            ..run.clone()
-        }
+        let mut c = self.clone();
+        c.name.clone_from(&run.name);
+        c.input_scale = run.input_scale;
+        let (rpn, theirs) = (&mut c.rpn, &run.rpn);
+        rpn.batch_per_image = theirs.batch_per_image;
+        rpn.positive_fraction = theirs.positive_fraction;
+        rpn.pre_nms_train = theirs.pre_nms_train;
+        rpn.post_nms_train = theirs.post_nms_train;
+        rpn.pre_nms_test = theirs.pre_nms_test;
+        rpn.post_nms_test = theirs.post_nms_test;
+        c.box_head.batch_per_image = run.box_head.batch_per_image;
+        c.box_head.positive_fraction = run.box_head.positive_fraction;
+        c.keypoints.rois_per_image = run.keypoints.rois_per_image;
+        c
     }
 
     /// The paper's network (ROPE-SPEC section 1).

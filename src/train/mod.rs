@@ -89,23 +89,14 @@ pub const LOG_FILE: &str = "train_log.jsonl";
 /// fractions of the run.
 const MILESTONES: [f64; 3] = [0.3, 0.6, 0.85];
 
-/// `model`, read from `path`, when its config is the run's. Weights to start
-/// from (`resuming` false) need only the same architecture: they go on
-/// training with the run's resolution and sampling (see
-/// [`RopeConfig::with_settings_of`]) and take the run's config.
-fn same_config(mut model: Rope, opts: &TrainOptions, path: &Path, resuming: bool) -> Result<Rope> {
-    let theirs = if resuming {
-        model.config.clone()
-    } else {
-        model.config.with_settings_of(&opts.config)
-    };
-    if theirs != opts.config {
+/// `model`, read from `path`, when its config is the run's.
+fn same_config(model: Rope, opts: &TrainOptions, path: &Path) -> Result<Rope> {
+    if model.config != opts.config {
         return Err(Error::Training(format!(
             "{}: the file's config differs from --config (and --variant)",
             path.display()
         )));
     }
-    model.config = theirs;
     Ok(model)
 }
 
@@ -177,9 +168,13 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
     let mut pretrained = None;
     let (model, start) = if opts.resume && checkpoint_path.exists() {
         let (model, step, _) = load_checkpoint(gpu, &checkpoint_path, &mut adam)?;
-        (same_config(model, opts, &checkpoint_path, true)?, step)
+        (same_config(model, opts, &checkpoint_path)?, step)
     } else if let Some(path) = &opts.init_weights {
-        (same_config(Rope::load(gpu, path)?.0, opts, path, false)?, 0)
+        // weights to start from need only the same architecture: they go on
+        // with the run's resolution and sampling
+        let (mut model, _) = Rope::load(gpu, path)?;
+        model.config = model.config.with_settings_of(&opts.config);
+        (same_config(model, opts, path)?, 0)
     } else {
         let model = Rope::new(gpu, &opts.config, opts.seed)?;
         if let Some(path) = &opts.pretrained_backbone {
