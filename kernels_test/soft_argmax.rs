@@ -70,6 +70,11 @@ fn soft_argmax_of_a_peak_is_its_cell_centre() {
     x[3 * 9 + 5] = 100.0;
     let y = soft_argmax::soft_argmax(&upload(&gpu, &x, &[1, 1, 7, 9])).unwrap();
     assert_eq!(download(&y), [5.5, 3.5]);
+    // a map of whole vec4s whose max comes late and far above the rest
+    let mut x = vec![-400.0; 16 * 16];
+    x[250] = 400.0;
+    let y = soft_argmax::soft_argmax(&upload(&gpu, &x, &[1, 1, 16, 16])).unwrap();
+    assert_eq!(download(&y), [10.5, 15.5]);
 }
 
 #[test]

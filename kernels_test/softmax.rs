@@ -9,7 +9,7 @@ use rope_gpu::ops::softmax;
 /// (n, c, h, w): single pixel, odd, a column, batch > 1, ROPE's 112 x 112
 /// maps; sizes that are multiples of 4 run the vec4 kernels, with rows (of 7
 /// and 2) that a vec4 straddles among them.
-pub const SHAPES: [(usize, usize, usize, usize); 7] = [
+pub const SHAPES: [(usize, usize, usize, usize); 8] = [
     (1, 1, 1, 1),
     (2, 3, 5, 7),
     (1, 2, 17, 1),
@@ -17,6 +17,8 @@ pub const SHAPES: [(usize, usize, usize, usize); 7] = [
     (1, 2, 112, 112),
     (2, 2, 4, 7),
     (1, 1, 8, 2),
+    // several vec4s per lane, each lane's pixels wrapping rows at odd offsets
+    (2, 1, 20, 9),
 ];
 
 /// Finite differences are checked where they stay cheap.

@@ -368,22 +368,55 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     .unwrap();
     let (saved, _) = Rope::load(&gpu, &finer.join(WEIGHTS_FILE)).unwrap();
     assert_eq!(saved.config, rescaled);
-    // ... but not as another architecture, anchor set or variant
+    // ... and as an ablation, which keeps the full model's first head
+    let mv1 = RopeConfig {
+        variant: Variant::Mv1,
+        ..RopeConfig::tiny()
+    };
+    let ablation = temp("ablation");
+    train(
+        &gpu,
+        &TrainOptions {
+            init_weights: Some(weights.clone()),
+            config: mv1.clone(),
+            steps: 1,
+            lr: 0.0,
+            ..opts(ablation.clone())
+        },
+    )
+    .unwrap();
+    let (saved, _) = Rope::load(&gpu, &ablation.join(WEIGHTS_FILE)).unwrap();
+    assert_eq!(saved.config, mv1);
+    let d = tensors(&ablation.join(WEIGHTS_FILE));
+    assert!(d.keys().any(|name| name.contains("keypoint_head1.")));
+    for (name, (_, values)) in &d {
+        assert!(!name.contains("keypoint_head2."), "{name}");
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        if initial.parameters().iter().any(|(n, _)| n == name) {
+            assert_eq!(bits(values), bits(&a[name].1), "{name}");
+        }
+    }
+    // ... but not as another architecture or anchor set, nor as a full model
+    // from an ablation's one head
     let mut wider = RopeConfig::tiny();
     wider.keypoints.width += 2;
     let mut anchors = RopeConfig::tiny();
     anchors.rpn.anchor_sizes = vec![48.0];
-    let variant = RopeConfig {
-        variant: Variant::Mv1,
-        ..RopeConfig::tiny()
-    };
-    for config in [wider, anchors, variant] {
+    for (config, from, expected) in [
+        (wider, &weights, "config differs"),
+        (anchors, &weights, "config differs"),
+        (
+            RopeConfig::tiny(),
+            &ablation.join(WEIGHTS_FILE),
+            "too few keypoint heads",
+        ),
+    ] {
         let other = TrainOptions {
-            init_weights: Some(weights.clone()),
+            init_weights: Some(from.clone()),
             config,
             ..opts(temp("other"))
         };
         let err = train(&gpu, &other).unwrap_err().to_string();
-        assert!(err.contains("config differs"), "{err}");
+        assert!(err.contains(expected), "{err}");
     }
 }

@@ -56,11 +56,12 @@ pub struct TrainArgs {
     /// already has the weights.
     #[arg(long, value_name = "FILE")]
     pub pretrained_backbone: Option<PathBuf>,
-    /// Start the whole model from a weights file of the same config and variant
+    /// Start the whole model from a weights file of the same architecture
     /// (what `train` or `export` wrote) with a fresh optimiser and schedule:
-    /// fine-tuning, or training a shipped model further in a new run. Only
-    /// the architecture and variant must match: the run's name, input_scale
-    /// and sampling sizes apply. Not used by --resume when the checkpoint exists.
+    /// fine-tuning, or training a shipped model further in a new run. The
+    /// run's name, input_scale and sampling sizes apply. An mv1 / mv2 run may
+    /// start from a full model: it keeps the file's head 1 (sigma 1.5). Not
+    /// used by --resume when the checkpoint exists.
     #[arg(long, value_name = "FILE", conflicts_with = "pretrained_backbone")]
     pub init_weights: Option<PathBuf>,
     /// Stop after this many steps of this call (checkpoint written); continue later with --resume.

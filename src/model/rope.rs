@@ -10,7 +10,7 @@ use crate::autograd::Var;
 use crate::error::{Error, Result};
 use crate::geometry::anchors::AnchorGenerator;
 use crate::gpu::Gpu;
-use crate::model::config::RopeConfig;
+use crate::model::config::{RopeConfig, Variant};
 use crate::model::heads::{BoxHead, KeypointHead, RpnHead};
 use crate::model::hrnet::Hrnet;
 use crate::nn::{self, join, Entry, InitRng, Module};
@@ -113,6 +113,19 @@ impl Rope {
         let model = Rope::new(gpu, &config, 0)?;
         state.apply(&model)?;
         Ok((model, state.metadata))
+    }
+
+    /// This network as `variant`, keeping its first `variant.heads()`
+    /// keypoint heads: the ablations (MV1, MV2) can start from a full model's
+    /// backbone, detector and sigma-1.5 head. None when `variant` needs more
+    /// heads than this network has.
+    pub fn into_variant(mut self, variant: Variant) -> Option<Self> {
+        if variant.heads() > self.keypoint_heads.len() {
+            return None;
+        }
+        self.keypoint_heads.truncate(variant.heads());
+        self.config.variant = variant;
+        Some(self)
     }
 }
 

@@ -171,8 +171,16 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         (same_config(model, opts, &checkpoint_path)?, step)
     } else if let Some(path) = &opts.init_weights {
         // weights to start from need only the same architecture: they go on
-        // with the run's resolution and sampling
-        let (mut model, _) = Rope::load(gpu, path)?;
+        // with the run's resolution and sampling, and as the run's variant
+        // where it has no more heads
+        let (model, _) = Rope::load(gpu, path)?;
+        let variant = opts.config.variant;
+        let mut model = model.into_variant(variant).ok_or_else(|| {
+            Error::Training(format!(
+                "{}: too few keypoint heads for a {variant:?} run",
+                path.display()
+            ))
+        })?;
         model.config = model.config.with_settings_of(&opts.config);
         (same_config(model, opts, path)?, 0)
     } else {
