@@ -330,17 +330,20 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     // --init-weights: a new run starts from the finished one's parameters
     // (lr 0 keeps them; batch norm's running statistics still move)
     let weights = whole.join(WEIGHTS_FILE);
-    let again = temp("again");
-    train(
-        &gpu,
-        &TrainOptions {
+    // one step from `weights` as `config` at rate `lr`; the folder it wrote
+    let start_from = |config: RopeConfig, lr: f32, name: &str| {
+        let out = temp(name);
+        let run = TrainOptions {
             init_weights: Some(weights.clone()),
+            config,
             steps: 1,
-            lr: 0.0,
-            ..opts(again.clone())
-        },
-    )
-    .unwrap();
+            lr,
+            ..opts(out.clone())
+        };
+        train(&gpu, &run).unwrap();
+        out
+    };
+    let again = start_from(RopeConfig::tiny(), 0.0, "again");
     let c = tensors(&again.join(WEIGHTS_FILE));
     for (name, _) in initial.parameters() {
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
@@ -355,17 +358,7 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     };
     rescaled.keypoints.rois_per_image = Some(3);
     rescaled.box_head.batch_per_image = 8;
-    let finer = temp("finer");
-    train(
-        &gpu,
-        &TrainOptions {
-            init_weights: Some(weights.clone()),
-            config: rescaled.clone(),
-            steps: 1,
-            ..opts(finer.clone())
-        },
-    )
-    .unwrap();
+    let finer = start_from(rescaled.clone(), 1e-3, "finer");
     let (saved, _) = Rope::load(&gpu, &finer.join(WEIGHTS_FILE)).unwrap();
     assert_eq!(saved.config, rescaled);
     // ... and as an ablation, which keeps the full model's first head
@@ -373,18 +366,7 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
         variant: Variant::Mv1,
         ..RopeConfig::tiny()
     };
-    let ablation = temp("ablation");
-    train(
-        &gpu,
-        &TrainOptions {
-            init_weights: Some(weights.clone()),
-            config: mv1.clone(),
-            steps: 1,
-            lr: 0.0,
-            ..opts(ablation.clone())
-        },
-    )
-    .unwrap();
+    let ablation = start_from(mv1.clone(), 0.0, "ablation");
     let (saved, _) = Rope::load(&gpu, &ablation.join(WEIGHTS_FILE)).unwrap();
     assert_eq!(saved.config, mv1);
     let d = tensors(&ablation.join(WEIGHTS_FILE));
