@@ -343,10 +343,10 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
         train(&gpu, &run).unwrap();
         out
     };
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     let again = start_from(RopeConfig::tiny(), 0.0, "again");
     let c = tensors(&again.join(WEIGHTS_FILE));
     for (name, _) in initial.parameters() {
-        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&c[&name].1), bits(&a[&name].1), "{name}");
     }
     // ... also at another input scale and sampling (no parameter depends on
@@ -370,12 +370,16 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     let (saved, _) = Rope::load(&gpu, &ablation.join(WEIGHTS_FILE)).unwrap();
     assert_eq!(saved.config, mv1);
     let d = tensors(&ablation.join(WEIGHTS_FILE));
-    assert!(d.keys().any(|name| name.contains("keypoint_head1.")));
-    for (name, (_, values)) in &d {
-        assert!(!name.contains("keypoint_head2."), "{name}");
-        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        if initial.parameters().iter().any(|(n, _)| n == name) {
-            assert_eq!(bits(values), bits(&a[name].1), "{name}");
+    for (name, _) in initial.parameters() {
+        // a head's predictor is named beside it (keypoint_predictor2, ...)
+        let head = name.replace("keypoint_predictor", "keypoint_head");
+        let dropped = head.contains("keypoint_head2.") || head.contains("keypoint_head3.");
+        match d.get(&name) {
+            Some((_, kept)) => {
+                assert!(!dropped, "{name} kept");
+                assert_eq!(bits(kept), bits(&a[&name].1), "{name}");
+            }
+            None => assert!(dropped, "{name} missing"),
         }
     }
     // ... but not as another architecture or anchor set, nor as a full model

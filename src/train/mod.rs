@@ -177,8 +177,9 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         let variant = opts.config.variant;
         let mut model = model.into_variant(variant).ok_or_else(|| {
             Error::Training(format!(
-                "{}: too few keypoint heads for a {variant:?} run",
-                path.display()
+                "{}: too few keypoint heads for a {variant:?} run ({} needed)",
+                path.display(),
+                variant.heads()
             ))
         })?;
         model.config = model.config.with_settings_of(&opts.config);
