@@ -419,4 +419,46 @@ fn bad_input_is_a_clear_error() {
         ],
         &["models_info.json", "object 99 is not in the dataset"],
     );
+
+    // Weights of another object under the same id: the elbow's on the
+    // built-in mug, and on a dataset whose object 1 is another size.
+    fails_naming(
+        &[
+            "demo",
+            "--object",
+            "mug",
+            "--weights",
+            s(&f.weights),
+            "--out",
+            s(&out),
+            "--quiet",
+        ],
+        &[
+            "weights.safetensors",
+            "the built-in mug",
+            "weights of another object",
+        ],
+    );
+    let other_object = dir.join("other-object");
+    std::fs::create_dir_all(other_object.join("models")).unwrap();
+    std::fs::write(
+        other_object.join("models/models_info.json"),
+        r#"{"1": {"diameter": 100.0}}"#,
+    )
+    .unwrap();
+    fails_naming(
+        &[
+            "eval",
+            "--data",
+            s(&other_object),
+            "--obj",
+            "1",
+            "--weights",
+            s(&f.weights),
+            "--out",
+            s(&out),
+            "--quiet",
+        ],
+        &["models_info.json", "100.0 mm", "weights of another object"],
+    );
 }

@@ -51,7 +51,7 @@ fn default_weights(object: &str) -> Result<PathBuf, String> {
         .ok_or_else(|| {
             format!(
                 "no weights for '{object}': looked for {} and {}. Train them with\n  \
-             rope-gpu synth --object {object} --out data/{object} --train 1000 --test 20\n  \
+             rope-gpu synth --object {object} --out data/{object} --train 1000 --test 20 --background procedural\n  \
              rope-gpu train --data data/{object} --obj 1 --config cpu --out runs/{object}\n\
              and copy runs/{object}/weights.safetensors to weights/{name} (weights/README.md \
              has the settings of the shipped ones), or pass --weights FILE",
@@ -75,6 +75,10 @@ pub fn run(args: DemoArgs) -> Result<(), Box<dyn std::error::Error>> {
     };
     let gpu = rope_gpu::Gpu::shared()?;
     let estimator = Estimator::load(&gpu, &weights)?;
+    if let Some(mismatch) = estimator.object().diameter_mismatch(built.info.diameter) {
+        let (file, name) = (weights.display(), &args.object);
+        return Err(format!("{file}: the built-in {name}: {mismatch}").into());
+    }
     // Render with the weights' object id, so that eval finds it.
     let obj_id = estimator.object().obj_id;
     let object = synth::SynthObject {

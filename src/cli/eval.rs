@@ -203,6 +203,9 @@ fn eval_object(dataset: &BopDataset, obj_id: u32, estimator: &Estimator) -> AnyR
     if trained != obj_id {
         return Err(format!("the weights are for object {trained}, not --obj {obj_id}").into());
     }
+    if let Some(mismatch) = estimator.object().diameter_mismatch(info.diameter) {
+        return Err(format!("{}: object {obj_id}: {mismatch}", info_path.display()).into());
+    }
     let points = dataset.load_model(obj_id)?.points_f64();
     let model = ModelPoints::new(points.into_iter().map(Into::into).collect())
         .map_err(|e| format!("{}: {e}", dataset.model_path(obj_id).display()))?;

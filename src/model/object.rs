@@ -15,6 +15,10 @@ use crate::geometry::farthest_point_sampling;
 /// Metadata key of the object in a weights file.
 pub const OBJECT_KEY: &str = "rope_object";
 
+/// Diameters within this fraction are the same object: models_info values
+/// of one mesh agree across datasets (LM and LM-O) to far better than this.
+const DIAMETER_TOLERANCE: f64 = 0.01;
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ObjectModel {
     pub obj_id: u32,
@@ -66,5 +70,18 @@ impl ObjectModel {
             .get(OBJECT_KEY)
             .ok_or_else(|| bad(format!("no '{OBJECT_KEY}' in the metadata")))?;
         serde_json::from_str(json).map_err(|e| bad(format!("bad '{OBJECT_KEY}': {e}")))
+    }
+
+    /// None when `diameter` (mm) is this object's, else what differs. Object
+    /// ids repeat across datasets, so without this, weights of another object
+    /// would be evaluated against the wrong model without a word.
+    pub fn diameter_mismatch(&self, diameter: f64) -> Option<String> {
+        ((self.diameter - diameter).abs() > DIAMETER_TOLERANCE * diameter).then(|| {
+            format!(
+                "the object measures {diameter:.1} mm across, but the weights were trained \
+                 on one of {:.1} mm: weights of another object?",
+                self.diameter
+            )
+        })
     }
 }
