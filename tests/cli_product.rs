@@ -69,6 +69,22 @@ fn s(path: &Path) -> &str {
     path.to_str().unwrap()
 }
 
+/// `eval` of `weights` on object `obj` of the dataset `data`, quietly.
+fn eval_args<'a>(data: &'a Path, obj: &'a str, weights: &'a Path, out: &'a Path) -> Vec<&'a str> {
+    vec![
+        "eval",
+        "--data",
+        s(data),
+        "--obj",
+        obj,
+        "--weights",
+        s(weights),
+        "--out",
+        s(out),
+        "--quiet",
+    ]
+}
+
 /// The shared dataset (train 4, test 3 images of the elbow) and tiny weights
 /// after one training step, made once per test run.
 fn fixture() -> &'static Fixture {
@@ -201,20 +217,9 @@ fn infer_writes_json_and_an_overlay_per_image() {
 fn eval_writes_the_report_and_one_bop_row_per_posed_image() {
     let f = fixture();
     let out = f.out("eval");
-    let stdout = succeeds(&[
-        "eval",
-        "--data",
-        s(&f.data),
-        "--obj",
-        "1",
-        "--weights",
-        s(&f.weights),
-        "--out",
-        s(&out),
-        "--overlays",
-        "1",
-        "--quiet",
-    ]);
+    let mut args = eval_args(&f.data, "1", &f.weights, &out);
+    args.extend(["--overlays", "1"]);
+    let stdout = succeeds(&args);
     assert!(
         stdout.contains("ADD(-S)") && stdout.contains("filtered"),
         "{stdout}"
@@ -405,18 +410,7 @@ fn bad_input_is_a_clear_error() {
     );
 
     fails_naming(
-        &[
-            "eval",
-            "--data",
-            s(&f.data),
-            "--obj",
-            "99",
-            "--weights",
-            s(&f.weights),
-            "--out",
-            s(&out),
-            "--quiet",
-        ],
+        &eval_args(&f.data, "99", &f.weights, &out),
         &["models_info.json", "object 99 is not in the dataset"],
     );
 
@@ -447,18 +441,7 @@ fn bad_input_is_a_clear_error() {
     )
     .unwrap();
     fails_naming(
-        &[
-            "eval",
-            "--data",
-            s(&other_object),
-            "--obj",
-            "1",
-            "--weights",
-            s(&f.weights),
-            "--out",
-            s(&out),
-            "--quiet",
-        ],
+        &eval_args(&other_object, "1", &f.weights, &out),
         &["models_info.json", "100.0 mm", "weights of another object"],
     );
 }
