@@ -1,16 +1,20 @@
 //! The whole ROPE model: analytic gradients against central finite
 //! differences in every part, save -> load -> identical outputs, and a
-//! training run resumed after an interruption matching an uninterrupted one.
+//! training run resumed after an interruption matching an uninterrupted one;
+//! the shipped weights are models of their built-in objects.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use image::RgbImage;
+use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rope_gpu::autograd::no_grad;
-use rope_gpu::data::builtin::builtin;
+use rope_gpu::data::builtin::{builtin, BUILTIN_NAMES};
 use rope_gpu::data::synth::{synthesize, Background, SynthConfig, SynthObject};
+use rope_gpu::geometry::{farthest_point_sampling, DEFAULT_LANDMARK_COUNT};
+use rope_gpu::infer::Estimator;
 use rope_gpu::model::input::{prepare, NetworkInput};
 use rope_gpu::model::{ImageTargets, Rope, RopeConfig, Variant};
 use rope_gpu::nn::{self, Module};
@@ -405,4 +409,45 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
         let err = train(&gpu, &other).unwrap_err().to_string();
         assert!(err.contains(expected), "{err}");
     }
+}
+
+/// Every shipped weights file is a `cpu` model of its built-in object (the
+/// demo renders that object and scores against the file's landmarks): the
+/// same diameter, and the landmarks farthest point sampling picks on its mesh.
+#[test]
+fn shipped_weights_are_cpu_models_of_their_built_in_objects() {
+    let gpu = Gpu::shared().unwrap();
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("weights");
+    let mut shipped = Vec::new();
+    for name in BUILTIN_NAMES {
+        let path = dir.join(format!("{name}.safetensors"));
+        if !path.exists() {
+            continue;
+        }
+        let estimator = Estimator::load(&gpu, &path).unwrap();
+        let (object, built) = (estimator.object(), builtin(name).unwrap());
+        assert_eq!(estimator.model.config.name, "cpu", "{name}");
+        assert_eq!(
+            object.diameter_mismatch(built.info.diameter),
+            None,
+            "{name}"
+        );
+        let points: Vec<Vector3<f64>> = built
+            .mesh
+            .points_f64()
+            .into_iter()
+            .map(Into::into)
+            .collect();
+        let chosen = farthest_point_sampling(&points, DEFAULT_LANDMARK_COUNT).unwrap();
+        assert_eq!(object.landmarks_3d.len(), chosen.len(), "{name}");
+        for (landmark, &i) in object.landmarks_3d.iter().zip(&chosen) {
+            let off = (Vector3::from(*landmark) - points[i]).norm();
+            assert!(
+                off < 1e-3,
+                "{name}: landmark {landmark:?} is {off} mm off its mesh's"
+            );
+        }
+        shipped.push(name);
+    }
+    assert_eq!(shipped, ["elbow", "mug"]);
 }
