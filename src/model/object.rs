@@ -15,8 +15,9 @@ use crate::geometry::farthest_point_sampling;
 /// Metadata key of the object in a weights file.
 pub const OBJECT_KEY: &str = "rope_object";
 
-/// Diameters within this fraction are the same object: models_info values
-/// of one mesh agree across datasets (LM and LM-O) to far better than this.
+/// Diameters within this fraction are the same object: datasets that share a
+/// mesh share its models_info entry (LM-O uses LINEMOD's meshes), and 1%
+/// leaves room for a re-exported mesh.
 const DIAMETER_TOLERANCE: f64 = 0.01;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
