@@ -7,16 +7,14 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use image::RgbImage;
-use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rope_gpu::autograd::no_grad;
 use rope_gpu::data::builtin::{builtin, BUILTIN_NAMES};
 use rope_gpu::data::synth::{synthesize, Background, SynthConfig, SynthObject};
-use rope_gpu::geometry::{farthest_point_sampling, DEFAULT_LANDMARK_COUNT};
 use rope_gpu::infer::Estimator;
 use rope_gpu::model::input::{prepare, NetworkInput};
-use rope_gpu::model::{ImageTargets, Rope, RopeConfig, Variant};
+use rope_gpu::model::{ImageTargets, ObjectModel, Rope, RopeConfig, Variant};
 use rope_gpu::nn::{self, Module};
 use rope_gpu::train::{train, TrainOptions, WEIGHTS_FILE};
 use rope_gpu::Gpu;
@@ -413,7 +411,7 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
 
 /// Every shipped weights file is a `cpu` model of its built-in object (the
 /// demo renders that object and scores against the file's landmarks): the
-/// same diameter, and the landmarks farthest point sampling picks on its mesh.
+/// object that the built-in mesh and models_info entry give.
 #[test]
 fn shipped_weights_are_cpu_models_of_their_built_in_objects() {
     let gpu = Gpu::shared().unwrap();
@@ -425,26 +423,28 @@ fn shipped_weights_are_cpu_models_of_their_built_in_objects() {
             continue;
         }
         let estimator = Estimator::load(&gpu, &path).unwrap();
-        let (object, built) = (estimator.object(), builtin(name).unwrap());
         assert_eq!(estimator.model.config.name, "cpu", "{name}");
+        let built = builtin(name).unwrap();
+        let count = estimator.model.config.keypoints.landmarks;
+        let expected = ObjectModel::from_mesh(1, &built.mesh, &built.info, count).unwrap();
+        let object = estimator.object();
         assert_eq!(
-            object.diameter_mismatch(built.info.diameter),
-            None,
+            (object.obj_id, object.diameter, object.symmetric),
+            (expected.obj_id, expected.diameter, expected.symmetric),
             "{name}"
         );
-        let points: Vec<Vector3<f64>> = built
-            .mesh
-            .points_f64()
-            .into_iter()
-            .map(Into::into)
-            .collect();
-        let chosen = farthest_point_sampling(&points, DEFAULT_LANDMARK_COUNT).unwrap();
-        assert_eq!(object.landmarks_3d.len(), chosen.len(), "{name}");
-        for (landmark, &i) in object.landmarks_3d.iter().zip(&chosen) {
-            let off = (Vector3::from(*landmark) - points[i]).norm();
+        // the file's landmarks went through a PLY and JSON text: the last
+        // bits may differ, a landmark of another mesh by millimetres
+        assert_eq!(
+            object.landmarks_3d.len(),
+            expected.landmarks_3d.len(),
+            "{name}"
+        );
+        for (got, want) in object.landmarks_3d.iter().zip(&expected.landmarks_3d) {
+            let off = (0..3).map(|a| (got[a] - want[a]).abs()).fold(0.0, f64::max);
             assert!(
-                off < 1e-3,
-                "{name}: landmark {landmark:?} is {off} mm off its mesh's"
+                off < 1e-9,
+                "{name}: landmark {got:?} is {off} mm off {want:?}"
             );
         }
         shipped.push(name);

@@ -8,9 +8,10 @@ use std::path::Path;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::data::bop::BopDataset;
+use crate::data::bop::{BopDataset, ModelInfo};
+use crate::data::mesh::Mesh;
 use crate::error::{Error, Result};
-use crate::geometry::farthest_point_sampling;
+use crate::geometry::{farthest_point_sampling, FpsError};
 
 /// Metadata key of the object in a weights file.
 pub const OBJECT_KEY: &str = "rope_object";
@@ -43,11 +44,22 @@ impl ObjectModel {
                 ),
             })?;
         let mesh = dataset.load_model(obj_id)?;
-        let points: Vec<Vector3<f64>> = mesh.points_f64().iter().map(|&p| p.into()).collect();
-        let chosen = farthest_point_sampling(&points, count).map_err(|e| Error::File {
+        Self::from_mesh(obj_id, &mesh, info, count).map_err(|e| Error::File {
             path: dataset.model_path(obj_id),
             msg: e.to_string(),
-        })?;
+        })
+    }
+
+    /// Object `obj_id` with this mesh and models_info entry: the mesh's
+    /// `count` FPS landmarks.
+    pub fn from_mesh(
+        obj_id: u32,
+        mesh: &Mesh,
+        info: &ModelInfo,
+        count: usize,
+    ) -> std::result::Result<Self, FpsError> {
+        let points: Vec<Vector3<f64>> = mesh.points_f64().iter().map(|&p| p.into()).collect();
+        let chosen = farthest_point_sampling(&points, count)?;
         Ok(ObjectModel {
             obj_id,
             landmarks_3d: chosen.iter().map(|&i| points[i].into()).collect(),
