@@ -423,7 +423,9 @@ fn shipped_weights_are_cpu_models_of_their_built_in_objects() {
             continue;
         }
         let estimator = Estimator::load(&gpu, &path).unwrap();
-        assert_eq!(estimator.model.config.name, "cpu", "{name}");
+        // the whole config, not its name: `train --config cpu --init-weights`
+        // and the documented accuracy both need the architecture itself
+        assert_eq!(estimator.model.config, RopeConfig::cpu(), "{name}");
         let built = builtin(name).unwrap();
         let count = estimator.model.config.keypoints.landmarks;
         let expected = ObjectModel::from_mesh(1, &built.mesh, &built.info, count).unwrap();
