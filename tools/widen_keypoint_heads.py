@@ -13,7 +13,8 @@ unchanged. The copies' incoming weights get 1% (of the layer's RMS) of
 Gaussian noise: identical copies would get identical gradients and never part.
 The ReLU between the convs is applied per channel, so the copies pass through
 it as the original does. The output is the input's metadata with
-`keypoints.width` set; every other tensor is copied byte for byte.
+`keypoints.width` set and `-heads<width>` added to the config's name; every
+other tensor is copied byte for byte.
 """
 import json
 import math
@@ -112,6 +113,8 @@ def main(src, width, dst):
     for head in heads:
         widen_head(tensors, head, width, rng)
     config["keypoints"]["width"] = width
+    # no longer the named config it was: say so in the file
+    config["name"] = f"{config['name']}-heads{width}"
     metadata["rope_config"] = json.dumps(config, separators=(",", ":"))
     write(dst, tensors, metadata)
     print(f"{dst}: heads {heads} widened to {width} channels")
