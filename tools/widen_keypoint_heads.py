@@ -28,11 +28,16 @@ NOISE = 0.01
 
 
 def read(path):
-    with open(path, "rb") as f:
-        blob = f.read()
-    (size,) = struct.unpack("<Q", blob[:8])
-    header = json.loads(blob[8 : 8 + size])
-    metadata = header.pop("__metadata__")
+    try:
+        with open(path, "rb") as f:
+            blob = f.read()
+        (size,) = struct.unpack("<Q", blob[:8])
+        header = json.loads(blob[8 : 8 + size])
+    except (OSError, struct.error, ValueError) as e:
+        sys.exit(f"{path}: not a readable safetensors file: {e}")
+    metadata = header.pop("__metadata__", {})
+    if "rope_config" not in metadata:
+        sys.exit(f"{path}: not a rope-gpu weights file (no rope_config in its metadata)")
     tensors = {}
     for name, entry in header.items():
         if entry["dtype"] != "F32":
@@ -106,6 +111,8 @@ def widen_head(tensors, head, width, rng):
 
 
 def main(src, width, dst):
+    if sys.byteorder != "little":
+        sys.exit("safetensors is little-endian and array('f') is native: run this on a little-endian machine")
     tensors, metadata = read(src)
     config = json.loads(metadata["rope_config"])
     rng = random.Random(0)
