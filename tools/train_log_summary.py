@@ -1,0 +1,56 @@
+#!/usr/bin/env python3
+"""Summarises a training log (train_log.jsonl of a `rope-gpu train --out` folder).
+
+    python3 tools/train_log_summary.py runs/elbow13/train_log.jsonl [WINDOW]
+
+Prints the mean of every loss part over windows of WINDOW steps (default
+500), then each validation. Single steps are too noisy to compare runs by
+(batches of 4 images); window means are what weights/README.md quotes.
+A resumed run may log a step twice; the later line wins.
+"""
+import json
+import sys
+
+PARTS = ["keypoint_1", "keypoint_2", "keypoint_3", "box_classifier", "box_regression",
+         "rpn_objectness", "rpn_box", "loss"]
+
+
+def read(path):
+    steps, validations = {}, {}
+    try:
+        with open(path) as f:
+            for number, line in enumerate(f, 1):
+                try:
+                    row = json.loads(line)
+                except json.JSONDecodeError as e:
+                    sys.exit(f"{path}:{number}: not a JSON line ({e})")
+                if "validation" in row:
+                    validations[row["step"]] = row["validation"]
+                elif "step" in row:
+                    steps[row["step"]] = row
+    except OSError as e:
+        sys.exit(f"{path}: cannot read ({e.strerror})")
+    return steps, validations
+
+
+def main():
+    if len(sys.argv) not in (2, 3):
+        sys.exit(__doc__)
+    window = int(sys.argv[2]) if len(sys.argv) == 3 else 500
+    steps, validations = read(sys.argv[1])
+    if not steps:
+        sys.exit(f"{sys.argv[1]}: no training steps logged")
+    print("steps".ljust(13) + "".join(p.rjust(15) for p in PARTS + ["lr"]))
+    for start in range(0, max(steps) + 1, window):
+        rows = [steps[s] for s in range(start, start + window) if s in steps]
+        if rows:
+            means = [sum(r[p] for r in rows) / len(rows) for p in PARTS]
+            label = f"{start}-{start + len(rows) - 1}"
+            print(label.ljust(13) + "".join(f"{m:15.4f}" for m in means) + f"{rows[-1]['lr']:15.2e}")
+    for step, v in sorted(validations.items()):
+        print(f"validation at step {step}: {v['landmark_error_px']:.2f} px, "
+              f"detected {100 * v['detection_rate']:.1f}% of {v['images']} images")
+
+
+if __name__ == "__main__":
+    main()
