@@ -6,13 +6,15 @@
 Prints the mean of every loss part over windows of WINDOW steps (default
 500), then each validation. Single steps are too noisy to compare runs by
 (batches of 4 images); window means are what weights/README.md quotes.
-A resumed run may log a step twice; the later line wins.
+The columns are the loss parts the log has (an mv1 / mv2 run has one
+keypoint head).
 """
 import json
 import sys
 
 PARTS = ["keypoint_1", "keypoint_2", "keypoint_3", "box_classifier", "box_regression",
          "rpn_objectness", "rpn_box", "loss"]
+USAGE = "usage: python3 tools/train_log_summary.py TRAIN_LOG.jsonl [WINDOW, a whole number of steps > 0]"
 
 
 def read(path):
@@ -35,16 +37,20 @@ def read(path):
 
 def main():
     if len(sys.argv) not in (2, 3):
-        sys.exit(__doc__)
-    window = int(sys.argv[2]) if len(sys.argv) == 3 else 500
+        sys.exit(USAGE)
+    window = sys.argv[2] if len(sys.argv) == 3 else "500"
+    if not window.isdigit() or int(window) == 0:
+        sys.exit(f"window {window!r}: {USAGE}")
+    window = int(window)
     steps, validations = read(sys.argv[1])
     if not steps:
         sys.exit(f"{sys.argv[1]}: no training steps logged")
-    print("steps".ljust(13) + "".join(p.rjust(15) for p in PARTS + ["lr"]))
+    parts = [p for p in PARTS if all(p in row for row in steps.values())]
+    print("steps".ljust(13) + "".join(p.rjust(15) for p in parts + ["lr"]))
     for start in range(0, max(steps) + 1, window):
         rows = [steps[s] for s in range(start, start + window) if s in steps]
         if rows:
-            means = [sum(r[p] for r in rows) / len(rows) for p in PARTS]
+            means = [sum(r[p] for r in rows) / len(rows) for p in parts]
             label = f"{start}-{start + len(rows) - 1}"
             print(label.ljust(13) + "".join(f"{m:15.4f}" for m in means) + f"{rows[-1]['lr']:15.2e}")
     for step, v in sorted(validations.items()):
