@@ -158,3 +158,50 @@ fn the_synth_command_writes_a_dataset_and_refuses_unknown_objects() {
         "{stderr}"
     );
 }
+
+#[test]
+fn a_fraction_of_the_training_images_can_have_occluders() {
+    let gpu = Gpu::shared().unwrap();
+    let object = builtin("elbow").unwrap();
+    let object = SynthObject {
+        obj_id: 1,
+        mesh: &object.mesh,
+        info: &object.info,
+    };
+    let fractions = |occluded_train: f64, name: &str| -> Vec<f64> {
+        let out = temp(name);
+        let cfg = SynthConfig {
+            train: 8,
+            test: 0,
+            occluded_train,
+            seed: 5,
+            ..SynthConfig::default()
+        };
+        synthesize(&gpu, &object, &out, &cfg).unwrap();
+        let data = BopDataset::open(&out).unwrap();
+        let train = data.split("train", &Filter::default()).unwrap();
+        train
+            .images
+            .iter()
+            .map(|i| i.annotations[0].info.as_ref().unwrap().visib_fract)
+            .collect()
+    };
+    let all = fractions(1.0, "occluded-all");
+    let in_range = all.iter().filter(|f| (0.3..=0.8).contains(*f)).count();
+    assert!(
+        in_range >= 7,
+        "every image occluded, 30-80% visible: {all:?}"
+    );
+    let half = fractions(0.5, "occluded-half");
+    let clear = half.iter().filter(|f| **f > 0.999).count();
+    assert!(
+        (2..=6).contains(&clear),
+        "about half the images occluded: {half:?}"
+    );
+    let bad = SynthConfig {
+        occluded_train: 1.5,
+        ..SynthConfig::default()
+    };
+    let err = synthesize(&gpu, &object, &temp("occluded-bad"), &bad).unwrap_err();
+    assert!(err.to_string().contains("1.5"), "{err}");
+}

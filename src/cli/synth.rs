@@ -17,6 +17,10 @@ pub struct SynthArgs {
     /// Put 1-3 random occluders in front of the object in the test images (visible 30-80%).
     #[arg(long)]
     pub occluded: bool,
+    /// Fraction of the training images (0-1) given occluders the same way, as
+    /// real training scenes have clutter.
+    #[arg(long, default_value_t = 0.0)]
+    pub occluded_train: f64,
     /// black, procedural, or a folder of png / jpg images.
     #[arg(long, default_value = "black")]
     pub background: String,
@@ -55,6 +59,7 @@ pub fn run(args: SynthArgs) -> Result<(), Box<dyn std::error::Error>> {
         train: args.train,
         test: args.test,
         occluded_test: args.occluded,
+        occluded_train: args.occluded_train,
         background,
         seed: args.seed,
         ..synth::SynthConfig::default()

@@ -36,7 +36,10 @@ pub struct SynthConfig {
     pub test: usize,
     /// Put occluders in front of the object in the test split.
     pub occluded_test: bool,
-    /// Visible fraction an occluded test image must reach, [min, max].
+    /// Fraction of training images, in [0, 1], with occluders in front of the
+    /// object: the cluttered scenes real training sets have.
+    pub occluded_train: f64,
+    /// Visible fraction an occluded image must reach, [min, max].
     pub visib_range: [f64; 2],
     /// Object distance range, mm.
     pub distance: [f64; 2],
@@ -53,6 +56,7 @@ impl Default for SynthConfig {
             train: 100,
             test: 20,
             occluded_test: false,
+            occluded_train: 0.0,
             visib_range: [0.3, 0.8],
             distance: [500.0, 1000.0],
             k: LINEMOD_K,
@@ -168,6 +172,15 @@ pub struct SynthObject<'a> {
 
 /// Writes a BOP dataset (models, camera, train and test scenes) under `out`.
 pub fn synthesize(gpu: &Gpu, object: &SynthObject, out: &Path, cfg: &SynthConfig) -> Result<()> {
+    if !(0.0..=1.0).contains(&cfg.occluded_train) {
+        return Err(DataError::Invalid {
+            path: out.to_path_buf(),
+            problem: format!(
+                "the fraction of occluded training images must be in [0, 1], not {}",
+                cfg.occluded_train
+            ),
+        });
+    }
     let renderer = Renderer::new(gpu)?;
     let writer = BopWriter::create(out)?;
     writer.write_camera(&CameraInfo {
@@ -200,10 +213,10 @@ pub fn synthesize(gpu: &Gpu, object: &SynthObject, out: &Path, cfg: &SynthConfig
     };
     let radius = object.info.diameter / 2.0;
     for (split, count) in SPLITS.iter().zip([cfg.train, cfg.test]) {
-        let occlude = *split == "test" && cfg.occluded_test;
+        let occluded_test = *split == "test" && cfg.occluded_test;
         let scene = writer.scene(split, 1, "png")?;
         let mut rng = ChaCha8Rng::seed_from_u64(
-            cfg.seed ^ if occlude { 0x0cc1 } else { 0 } ^ (*split == "test") as u64,
+            cfg.seed ^ if occluded_test { 0x0cc1 } else { 0 } ^ (*split == "test") as u64,
         );
         let write_error = std::sync::Mutex::new(None);
         rayon::scope(|s| -> Result<()> {
@@ -219,6 +232,12 @@ pub fn synthesize(gpu: &Gpu, object: &SynthObject, out: &Path, cfg: &SynthConfig
                     shininess: rng.gen_range(5.0..50.0),
                 };
                 let pose = sample_pose(&mut rng, cfg, radius);
+                // drawn only when asked, so that datasets without occluded
+                // training images stay as they were
+                let occlude = occluded_test
+                    || (*split == "train"
+                        && cfg.occluded_train > 0.0
+                        && rng.gen_bool(cfg.occluded_train));
                 let alone = renderer.render(
                     &view,
                     &light,
