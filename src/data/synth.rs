@@ -198,8 +198,7 @@ pub fn synthesize(gpu: &Gpu, object: &SynthObject, out: &Path, cfg: &SynthConfig
         _ => Vec::new(),
     };
     let target = GpuMesh::new(gpu, object.mesh)?;
-    // occluders: boxes and the other built-in objects
-    let others: Vec<Mesh> = builtins().into_iter().map(|b| b.mesh).collect();
+    let others = occluder_meshes(object.mesh);
     let others = others
         .iter()
         .map(|m| GpuMesh::new(gpu, m))
@@ -315,6 +314,17 @@ pub fn synthesize(gpu: &Gpu, object: &SynthObject, out: &Path, cfg: &SynthConfig
     Ok(())
 }
 
+/// The built-in objects other than `object`, to occlude it with: never a
+/// second copy of it, which, unannotated, would be a right detection scored
+/// as wrong.
+fn occluder_meshes(object: &Mesh) -> Vec<Mesh> {
+    builtins()
+        .into_iter()
+        .map(|b| b.mesh)
+        .filter(|m| m != object)
+        .collect()
+}
+
 fn binary(ids: &GrayImage, keep: impl Fn(u8) -> bool) -> GrayImage {
     GrayImage::from_fn(ids.width(), ids.height(), |x, y| {
         image::Luma([if keep(ids.get_pixel(x, y)[0]) { 255 } else { 0 }])
@@ -349,7 +359,7 @@ fn occluded(
             })
             .collect::<crate::error::Result<_>>()?;
         let mut meshes: Vec<&GpuMesh> = boxes.iter().collect();
-        if rng.gen_bool(0.5) {
+        if !others.is_empty() && rng.gen_bool(0.5) {
             meshes.push(&others[rng.gen_range(0..others.len())]);
         }
         let mut instances = vec![Instance {
@@ -389,4 +399,21 @@ fn occluded(
     }
     let (_, ids, rgb) = best.expect("at least one try");
     Ok((ids, rgb))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_built_in_object_is_never_its_own_occluder() {
+        let all = builtins();
+        for object in &all {
+            let others = occluder_meshes(&object.mesh);
+            assert_eq!(others.len(), all.len() - 1);
+            assert!(!others.contains(&object.mesh));
+        }
+        let user_mesh = cuboid([10.0, 20.0, 30.0], [1, 2, 3]);
+        assert_eq!(occluder_meshes(&user_mesh).len(), all.len());
+    }
 }
