@@ -202,6 +202,11 @@ fn a_fraction_of_the_training_images_can_have_occluders() {
         occluded_train: 1.5,
         ..SynthConfig::default()
     };
-    let err = synthesize(&gpu, &object, &temp("occluded-bad"), &bad).unwrap_err();
-    assert!(err.to_string().contains("1.5"), "{err}");
+    let out = temp("occluded-bad");
+    let err = synthesize(&gpu, &object, &out, &bad).unwrap_err();
+    let message = err.to_string();
+    assert!(
+        message.contains("1.5") && message.contains(&out.display().to_string()),
+        "{message}"
+    );
 }

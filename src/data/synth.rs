@@ -213,6 +213,10 @@ pub fn synthesize(gpu: &Gpu, object: &SynthObject, out: &Path, cfg: &SynthConfig
     let radius = object.info.diameter / 2.0;
     for (split, count) in SPLITS.iter().zip([cfg.train, cfg.test]) {
         let occluded_test = *split == "test" && cfg.occluded_test;
+        let occluded_fraction = match *split {
+            "test" => f64::from(u8::from(occluded_test)),
+            _ => cfg.occluded_train,
+        };
         let scene = writer.scene(split, 1, "png")?;
         let mut rng = ChaCha8Rng::seed_from_u64(
             cfg.seed ^ if occluded_test { 0x0cc1 } else { 0 } ^ (*split == "test") as u64,
@@ -231,12 +235,13 @@ pub fn synthesize(gpu: &Gpu, object: &SynthObject, out: &Path, cfg: &SynthConfig
                     shininess: rng.gen_range(5.0..50.0),
                 };
                 let pose = sample_pose(&mut rng, cfg, radius);
-                // drawn only when asked, so that datasets without occluded
-                // training images stay as they were
-                let occlude = occluded_test
-                    || (*split == "train"
-                        && cfg.occluded_train > 0.0
-                        && rng.gen_bool(cfg.occluded_train));
+                // drawn only for a fraction strictly between 0 and 1, so that
+                // all-or-none splits render as they always have
+                let occlude = match occluded_fraction {
+                    f if f <= 0.0 => false,
+                    f if f >= 1.0 => true,
+                    f => rng.gen_bool(f),
+                };
                 let alone = renderer.render(
                     &view,
                     &light,
