@@ -14,12 +14,11 @@ channel copies its batch norm too, and the layers reading it split their
 weights between the copies.
 """
 import json
-import math
 import random
 import sys
 from array import array
 
-from widen_keypoint_heads import NOISE, read, remap, write
+from widen_keypoint_heads import copy_rows, read, save_widened
 
 
 def channel_map(old, new, rng):
@@ -35,12 +34,7 @@ class Widener:
         shape, weight = self.tensors[name + ".weight"]
         outputs = outputs or list(range(shape[0]))
         inputs = inputs or list(range(shape[1]))
-        new_shape, new = remap(shape, weight, outputs, inputs, input_axis=1)
-        rms = math.sqrt(sum(v * v for v in weight) / len(weight))
-        per_output = len(new) // len(outputs)
-        for j in range(shape[0] * per_output, len(new)):
-            new[j] += self.rng.gauss(0.0, NOISE * rms)
-        self.tensors[name + ".weight"] = (new_shape, new)
+        self.tensors[name + ".weight"] = copy_rows(shape, weight, outputs, inputs, self.rng)
         if name + ".bias" in self.tensors:
             self.vector(name + ".bias", outputs)
 
@@ -94,9 +88,7 @@ def main(src, width, dst):
         w.conv(f"roi_heads.{head}.conv_fcn1", inputs=stream)
     for s in stages:
         s["widths"][0] = width
-    config["name"] = f"{config['name']}-out{width}"
-    metadata["rope_config"] = json.dumps(config, separators=(",", ":"))
-    write(dst, tensors, metadata)
+    save_widened(dst, tensors, metadata, config, f"out{width}")
     print(f"{dst}: the highest-resolution branch widened from {old} to {width} channels")
 
 

@@ -82,6 +82,25 @@ def remap(shape, values, outputs, inputs, input_axis):
     return new_shape, new
 
 
+def copy_rows(shape, weight, outputs, inputs, rng):
+    """`remap` of a layer's [out, in, ...] weights, the copied output rows
+    noised so that they can part from their originals."""
+    new_shape, new = remap(shape, weight, outputs, inputs, input_axis=1)
+    rms = math.sqrt(sum(v * v for v in weight) / len(weight))
+    per_output = len(new) // len(outputs)
+    for j in range(shape[0] * per_output, len(new)):
+        new[j] += rng.gauss(0.0, NOISE * rms)
+    return new_shape, new
+
+
+def save_widened(dst, tensors, metadata, config, suffix):
+    """Writes the widened tensors with `config`, renamed: no longer the named
+    config it was."""
+    config["name"] = f"{config['name']}-{suffix}"
+    metadata["rope_config"] = json.dumps(config, separators=(",", ":"))
+    write(dst, tensors, metadata)
+
+
 def widen_head(tensors, head, width, rng):
     prefix = f"roi_heads.keypoint_head{head}."
     convs = sorted(
@@ -95,12 +114,7 @@ def widen_head(tensors, head, width, rng):
         if width < old:
             sys.exit(f"the heads are {old} wide already; widening to {width} would narrow them")
         outputs = list(range(old)) + [rng.randrange(old) for _ in range(width - old)]
-        new_shape, new = remap(shape, weight, outputs, inputs, input_axis=1)
-        rms = math.sqrt(sum(v * v for v in weight) / len(weight))
-        per_output = len(new) // width
-        for j in range(old * per_output, len(new)):
-            new[j] += rng.gauss(0.0, NOISE * rms)
-        tensors[prefix + conv + ".weight"] = (new_shape, new)
+        tensors[prefix + conv + ".weight"] = copy_rows(shape, weight, outputs, inputs, rng)
         _, bias = tensors[prefix + conv + ".bias"]
         tensors[prefix + conv + ".bias"] = ([width], array("f", (bias[c] for c in outputs)))
         inputs = outputs
@@ -120,10 +134,7 @@ def main(src, width, dst):
     for head in heads:
         widen_head(tensors, head, width, rng)
     config["keypoints"]["width"] = width
-    # no longer the named config it was: say so in the file
-    config["name"] = f"{config['name']}-heads{width}"
-    metadata["rope_config"] = json.dumps(config, separators=(",", ":"))
-    write(dst, tensors, metadata)
+    save_widened(dst, tensors, metadata, config, f"heads{width}")
     print(f"{dst}: heads {heads} widened to {width} channels")
 
 
