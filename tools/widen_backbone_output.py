@@ -16,13 +16,8 @@ weights between the copies.
 import json
 import random
 import sys
-from array import array
 
-from widen_keypoint_heads import copy_rows, read, save_widened
-
-
-def channel_map(old, new, rng):
-    return list(range(old)) + [rng.randrange(old) for _ in range(new - old)]
+from widen_keypoint_heads import channel_map, copy_rows, read, run, save_widened, select
 
 
 class Widener:
@@ -39,8 +34,7 @@ class Widener:
             self.vector(name + ".bias", outputs)
 
     def vector(self, name, channels):
-        _, values = self.tensors[name]
-        self.tensors[name] = ([len(channels)], array("f", (values[c] for c in channels)))
+        self.tensors[name] = select(self.tensors[name][1], channels)
 
     def batch_norm(self, name, channels):
         for part in ("weight", "bias", "running_mean", "running_var"):
@@ -88,11 +82,9 @@ def main(src, width, dst):
         w.conv(f"roi_heads.{head}.conv_fcn1", inputs=stream)
     for s in stages:
         s["widths"][0] = width
-    save_widened(dst, tensors, metadata, config, f"out{width}")
-    print(f"{dst}: the highest-resolution branch widened from {old} to {width} channels")
+    what = f"the highest-resolution branch widened from {old} to {width} channels"
+    save_widened(dst, tensors, metadata, config, f"out{width}", what)
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 4:
-        sys.exit(__doc__)
-    main(sys.argv[1], int(sys.argv[2]), sys.argv[3])
+    run(main, __doc__)

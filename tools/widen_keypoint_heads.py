@@ -82,6 +82,16 @@ def remap(shape, values, outputs, inputs, input_axis):
     return new_shape, new
 
 
+def channel_map(old, new, rng):
+    """The old channels, then `new - old` copies of channels drawn at random."""
+    return list(range(old)) + [rng.randrange(old) for _ in range(new - old)]
+
+
+def select(values, channels):
+    """A per-channel vector (bias, batch norm) for the widened channels."""
+    return ([len(channels)], array("f", (values[c] for c in channels)))
+
+
 def copy_rows(shape, weight, outputs, inputs, rng):
     """`remap` of a layer's [out, in, ...] weights, the copied output rows
     noised so that they can part from their originals."""
@@ -93,12 +103,20 @@ def copy_rows(shape, weight, outputs, inputs, rng):
     return new_shape, new
 
 
-def save_widened(dst, tensors, metadata, config, suffix):
+def save_widened(dst, tensors, metadata, config, suffix, what):
     """Writes the widened tensors with `config`, renamed: no longer the named
     config it was."""
     config["name"] = f"{config['name']}-{suffix}"
     metadata["rope_config"] = json.dumps(config, separators=(",", ":"))
     write(dst, tensors, metadata)
+    print(f"{dst}: {what}")
+
+
+def run(main, usage):
+    """`main(SRC, WIDTH, DST)` from the command line."""
+    if len(sys.argv) != 4:
+        sys.exit(usage)
+    main(sys.argv[1], int(sys.argv[2]), sys.argv[3])
 
 
 def widen_head(tensors, head, width, rng):
@@ -113,10 +131,10 @@ def widen_head(tensors, head, width, rng):
         old = shape[0]
         if width < old:
             sys.exit(f"the heads are {old} wide already; widening to {width} would narrow them")
-        outputs = list(range(old)) + [rng.randrange(old) for _ in range(width - old)]
+        outputs = channel_map(old, width, rng)
         tensors[prefix + conv + ".weight"] = copy_rows(shape, weight, outputs, inputs, rng)
         _, bias = tensors[prefix + conv + ".bias"]
-        tensors[prefix + conv + ".bias"] = ([width], array("f", (bias[c] for c in outputs)))
+        tensors[prefix + conv + ".bias"] = select(bias, outputs)
         inputs = outputs
     # ConvTranspose2d weights are [in, out, kh, kw]
     name = f"roi_heads.keypoint_predictor{head}.kps_score_lowres.weight"
@@ -134,11 +152,8 @@ def main(src, width, dst):
     for head in heads:
         widen_head(tensors, head, width, rng)
     config["keypoints"]["width"] = width
-    save_widened(dst, tensors, metadata, config, f"heads{width}")
-    print(f"{dst}: heads {heads} widened to {width} channels")
+    save_widened(dst, tensors, metadata, config, f"heads{width}", f"heads {heads} widened to {width} channels")
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 4:
-        sys.exit(__doc__)
-    main(sys.argv[1], int(sys.argv[2]), sys.argv[3])
+    run(main, __doc__)
