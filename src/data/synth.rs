@@ -214,7 +214,8 @@ pub fn synthesize(gpu: &Gpu, object: &SynthObject, out: &Path, cfg: &SynthConfig
     for (split, count) in SPLITS.iter().zip([cfg.train, cfg.test]) {
         let occluded_test = *split == "test" && cfg.occluded_test;
         let occluded_fraction = match *split {
-            "test" => f64::from(u8::from(occluded_test)),
+            "test" if occluded_test => 1.0,
+            "test" => 0.0,
             _ => cfg.occluded_train,
         };
         let scene = writer.scene(split, 1, "png")?;
