@@ -9,7 +9,8 @@
 # BINARY is a rope-gpu built here (the machine reaches no crate registry),
 # carried with `.gl`, the Vulkan loader's Debian packages (weights/README.md
 # says how to fetch both). The flags after SECONDS go to `train`
-# (`--steps`, `--lr`, `--seed`, ...).
+# (`--steps`, `--lr`, `--seed`, ...). The training set is the one the same
+# `synth` command renders here, so a checkpoint resumed here trains on that.
 set -euo pipefail
 bin=$1 object=$2 weights=$3 seconds=$4
 shift 4
