@@ -331,7 +331,9 @@ fn file_err(path: &Path, e: std::io::Error) -> Error {
 }
 
 /// The log, keeping only the lines of steps before `start` (a resumed run
-/// rewrites the steps after its checkpoint).
+/// rewrites the steps after its checkpoint) and a validation at `start`:
+/// that one measured the checkpoint itself, and the resumed run does not
+/// repeat it.
 fn open_log(path: &Path, start: usize) -> Result<std::fs::File> {
     let kept: Vec<String> = match std::fs::read_to_string(path) {
         Ok(text) => text
@@ -339,8 +341,12 @@ fn open_log(path: &Path, start: usize) -> Result<std::fs::File> {
             .filter(|line| {
                 serde_json::from_str::<serde_json::Value>(line)
                     .ok()
-                    .and_then(|v| v["step"].as_u64())
-                    .is_some_and(|s| (s as usize) < start)
+                    .is_some_and(|v| {
+                        v["step"].as_u64().is_some_and(|s| {
+                            let s = s as usize;
+                            s < start || (s == start && v.get("validation").is_some())
+                        })
+                    })
             })
             .map(String::from)
             .collect(),
@@ -380,4 +386,29 @@ fn write_validation(log: &mut std::fs::File, step: usize, v: &Validation) -> Res
         "validation": v,
     });
     writeln!(log, "{line}").map_err(|e| file_err(Path::new(LOG_FILE), e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_resumed_log_keeps_the_validation_of_its_checkpoint() {
+        let dir = std::env::temp_dir().join(format!("rope-open-log-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(LOG_FILE);
+        let lines = [
+            r#"{"step":0,"loss":1.0}"#,
+            r#"{"step":1,"loss":0.9}"#,
+            r#"{"step":2,"validation":{"landmark_error_px":5.0}}"#,
+            r#"{"step":2,"loss":0.8}"#,
+            r#"{"step":3,"loss":0.7}"#,
+            r#"{"step":4,"validation":{"landmark_error_px":4.0}}"#,
+        ];
+        std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+        drop(open_log(&path, 2).unwrap());
+        let kept = std::fs::read_to_string(&path).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(kept, lines[..3].join("\n") + "\n");
+    }
 }
