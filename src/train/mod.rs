@@ -339,14 +339,13 @@ fn open_log(path: &Path, start: usize) -> Result<std::fs::File> {
         Ok(text) => text
             .lines()
             .filter(|line| {
-                serde_json::from_str::<serde_json::Value>(line)
-                    .ok()
-                    .is_some_and(|v| {
-                        v["step"].as_u64().is_some_and(|s| {
-                            let s = s as usize;
-                            s < start || (s == start && v.get("validation").is_some())
-                        })
-                    })
+                let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+                    return false;
+                };
+                match v["step"].as_u64().map(|s| s as usize) {
+                    Some(s) => s < start || (s == start && v.get("validation").is_some()),
+                    None => false,
+                }
             })
             .map(String::from)
             .collect(),
