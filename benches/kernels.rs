@@ -41,7 +41,7 @@ fn conv_benches(c: &mut Criterion) {
         // the `cpu` config's own: its highest-resolution branch (2 + 2
         // images at input scale 0.5) and its keypoint heads (8 RoIs)
         ("cpu branch 3x3 16->16 60x80 N4", 4, 16, 60, 80, 16, 3, 1, 1),
-        ("cpu kp head 3x3 32->32 28x28 N8", 8, 32, 28, 28, 32, 3, 1, 1),
+        ("cpu head 3x3 32->32 28x28 N8", 8, 32, 28, 28, 32, 3, 1, 1),
     ];
     for (name, n, ci, h, w, k, ks, s, p) in shapes {
         let x = random(&gpu, &[n, ci, h, w], 1);

@@ -197,10 +197,11 @@ fn cases() -> Vec<Case> {
             k: 20,
             ..base
         },
-        // 3x3 stride 1 padding 1 (the row-segment kernels; more than 16
-        // output channels take 8-pixel, 32-channel lanes): whole 4-pixel
-        // blocks, three 16-channel and two 32-channel blocks, a row narrower
-        // than a block, and whole 8-pixel blocks over more than one workgroup
+        // 3x3 stride 1 padding 1 (the row-segment kernels: lanes of 8
+        // pixels x 16 channels, or x 32 for more than 16 output channels):
+        // three 16-channel and two 32-channel blocks, a row narrower than a
+        // block, whole 8-pixel blocks over more than one workgroup, and a
+        // partial last block with a partial 16-channel block over two
         Case {
             n: 3,
             c: 17,
@@ -223,6 +224,14 @@ fn cases() -> Vec<Case> {
             h: 20,
             w: 16,
             k: 40,
+            ..base
+        },
+        Case {
+            n: 2,
+            c: 3,
+            h: 20,
+            w: 21,
+            k: 12,
             ..base
         },
     ]

@@ -1,11 +1,11 @@
 // 3x3 convolutions with stride 1 and padding 1 (most of HRNet and the keypoint
 // heads) for adapters with 8-lane subgroups (lavapipe). The general GEMM of
 // conv2d_subgroup.wgsl loads one image value per tap; here each lane computes
-// 4 adjacent output pixels x 16 output channels and loads, per input channel
-// and kernel row, the 6-value row segment that the 3 taps of that row share
-// across its 4 pixels: half the image loads per multiply-add. The 3 taps x 16
-// weights of a (channel, kernel row) are loaded once across the 8 lanes (two
-// vec4 each) and shared with subgroupShuffle.
+// 8 adjacent output pixels x 16 output channels and loads, per input channel
+// and kernel row, the 10-value row segment that the 3 taps of that row share
+// across its 8 pixels. The 3 taps x 16 weights of a (channel, kernel row) are
+// loaded once across the 8 lanes (two vec4 each) and shared with
+// subgroupShuffle.
 //
 // The input gradient of such a convolution is one too (weights transposed and
 // flipped, see `pack`), so it runs on the same kernel. The weight gradient
@@ -19,7 +19,7 @@ struct Params {
     height: u32,
     width: u32,
     batch: u32,
-    // 4-pixel blocks per row
+    // pixel blocks per row (8 pixels: forward, forward_wide; 4: weight_grad)
     blocks: u32,
     has_bias: u32,
     // pack: 0 forward (weight [dst, src, 3, 3]); 1 input gradient (weight [src, dst, 3, 3], flipped)
@@ -109,26 +109,41 @@ fn store(n: u32, y: u32, x: u32, col0: u32, acc: array<vec4<f32>, 4>) {
     }
 }
 
+// acc[j] += the 3 taps of a kernel row at one pixel: r0..r2 its row segment,
+// w[kx * 4 + j] the weights of columns 4j..4j+3 at tap kx
+fn row_taps16(acc: ptr<function, array<vec4<f32>, 4>>, r0: f32, r1: f32, r2: f32, w: array<vec4<f32>, 12>) {
+    (*acc)[0] = fma(vec4(r0), w[0], fma(vec4(r1), w[4], fma(vec4(r2), w[8], (*acc)[0])));
+    (*acc)[1] = fma(vec4(r0), w[1], fma(vec4(r1), w[5], fma(vec4(r2), w[9], (*acc)[1])));
+    (*acc)[2] = fma(vec4(r0), w[2], fma(vec4(r1), w[6], fma(vec4(r2), w[10], (*acc)[2])));
+    (*acc)[3] = fma(vec4(r0), w[3], fma(vec4(r1), w[7], fma(vec4(r2), w[11], (*acc)[3])));
+}
+
+// 8 pixels x 16 channels per lane: the 10-value row segment and the 12
+// weight vec4 (two per lane, shuffled) of a (channel, kernel row) feed twice
+// the multiply-adds that 4 pixels did, for the same shuffles.
 @compute @workgroup_size(64)
 fn forward(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>, @builtin(subgroup_invocation_id) lane: u32) {
     let blocks = p.batch * p.height * p.blocks;
     let block = (wg.x + wg.y * groups.x) * 64u + li;
     // lanes past the end compute a copy of the last block: they take part in the shuffles
-    let at_block = row_block(min(block, blocks - 1u), 4u);
+    let at_block = row_block(min(block, blocks - 1u), 8u);
     let n = at_block.n;
     let y = at_block.y;
     let x0 = i32(at_block.x0);
     let kb = wg.z;
-    var a00 = vec4<f32>(0.0); var a01 = vec4<f32>(0.0); var a02 = vec4<f32>(0.0); var a03 = vec4<f32>(0.0);
-    var a10 = vec4<f32>(0.0); var a11 = vec4<f32>(0.0); var a12 = vec4<f32>(0.0); var a13 = vec4<f32>(0.0);
-    var a20 = vec4<f32>(0.0); var a21 = vec4<f32>(0.0); var a22 = vec4<f32>(0.0); var a23 = vec4<f32>(0.0);
-    var a30 = vec4<f32>(0.0); var a31 = vec4<f32>(0.0); var a32 = vec4<f32>(0.0); var a33 = vec4<f32>(0.0);
+    var a0: array<vec4<f32>, 4>; var a1: array<vec4<f32>, 4>; var a2: array<vec4<f32>, 4>; var a3: array<vec4<f32>, 4>;
+    var a4: array<vec4<f32>, 4>; var a5: array<vec4<f32>, 4>; var a6: array<vec4<f32>, 4>; var a7: array<vec4<f32>, 4>;
     for (var c = 0u; c < p.src_channels; c++) {
         let plane = n * p.src_channels + c;
         for (var ky = 0u; ky < 3u; ky++) {
             let slots = ((kb * p.src_channels + c) * 3u + ky) * 16u;
             let lo = mat[slots + lane];
             let hi = mat[slots + 8u + lane];
+            let w = array(
+                subgroupShuffle(lo, 0u), subgroupShuffle(lo, 1u), subgroupShuffle(lo, 2u), subgroupShuffle(lo, 3u),
+                subgroupShuffle(lo, 4u), subgroupShuffle(lo, 5u), subgroupShuffle(lo, 6u), subgroupShuffle(lo, 7u),
+                subgroupShuffle(hi, 0u), subgroupShuffle(hi, 1u), subgroupShuffle(hi, 2u), subgroupShuffle(hi, 3u),
+            );
             let sy = i32(y + ky) - 1;
             let r0 = at(plane, sy, x0 - 1);
             let r1 = at(plane, sy, x0);
@@ -136,33 +151,18 @@ fn forward(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wg: 
             let r3 = at(plane, sy, x0 + 2);
             let r4 = at(plane, sy, x0 + 3);
             let r5 = at(plane, sy, x0 + 4);
-            // kx = 0: slots 0..3
-            var w0 = subgroupShuffle(lo, 0u);
-            var w1 = subgroupShuffle(lo, 1u);
-            var w2 = subgroupShuffle(lo, 2u);
-            var w3 = subgroupShuffle(lo, 3u);
-            a00 = fma(vec4(r0), w0, a00); a01 = fma(vec4(r0), w1, a01); a02 = fma(vec4(r0), w2, a02); a03 = fma(vec4(r0), w3, a03);
-            a10 = fma(vec4(r1), w0, a10); a11 = fma(vec4(r1), w1, a11); a12 = fma(vec4(r1), w2, a12); a13 = fma(vec4(r1), w3, a13);
-            a20 = fma(vec4(r2), w0, a20); a21 = fma(vec4(r2), w1, a21); a22 = fma(vec4(r2), w2, a22); a23 = fma(vec4(r2), w3, a23);
-            a30 = fma(vec4(r3), w0, a30); a31 = fma(vec4(r3), w1, a31); a32 = fma(vec4(r3), w2, a32); a33 = fma(vec4(r3), w3, a33);
-            // kx = 1: slots 4..7
-            w0 = subgroupShuffle(lo, 4u);
-            w1 = subgroupShuffle(lo, 5u);
-            w2 = subgroupShuffle(lo, 6u);
-            w3 = subgroupShuffle(lo, 7u);
-            a00 = fma(vec4(r1), w0, a00); a01 = fma(vec4(r1), w1, a01); a02 = fma(vec4(r1), w2, a02); a03 = fma(vec4(r1), w3, a03);
-            a10 = fma(vec4(r2), w0, a10); a11 = fma(vec4(r2), w1, a11); a12 = fma(vec4(r2), w2, a12); a13 = fma(vec4(r2), w3, a13);
-            a20 = fma(vec4(r3), w0, a20); a21 = fma(vec4(r3), w1, a21); a22 = fma(vec4(r3), w2, a22); a23 = fma(vec4(r3), w3, a23);
-            a30 = fma(vec4(r4), w0, a30); a31 = fma(vec4(r4), w1, a31); a32 = fma(vec4(r4), w2, a32); a33 = fma(vec4(r4), w3, a33);
-            // kx = 2: slots 8..11
-            w0 = subgroupShuffle(hi, 0u);
-            w1 = subgroupShuffle(hi, 1u);
-            w2 = subgroupShuffle(hi, 2u);
-            w3 = subgroupShuffle(hi, 3u);
-            a00 = fma(vec4(r2), w0, a00); a01 = fma(vec4(r2), w1, a01); a02 = fma(vec4(r2), w2, a02); a03 = fma(vec4(r2), w3, a03);
-            a10 = fma(vec4(r3), w0, a10); a11 = fma(vec4(r3), w1, a11); a12 = fma(vec4(r3), w2, a12); a13 = fma(vec4(r3), w3, a13);
-            a20 = fma(vec4(r4), w0, a20); a21 = fma(vec4(r4), w1, a21); a22 = fma(vec4(r4), w2, a22); a23 = fma(vec4(r4), w3, a23);
-            a30 = fma(vec4(r5), w0, a30); a31 = fma(vec4(r5), w1, a31); a32 = fma(vec4(r5), w2, a32); a33 = fma(vec4(r5), w3, a33);
+            let r6 = at(plane, sy, x0 + 5);
+            let r7 = at(plane, sy, x0 + 6);
+            let r8 = at(plane, sy, x0 + 7);
+            let r9 = at(plane, sy, x0 + 8);
+            row_taps16(&a0, r0, r1, r2, w);
+            row_taps16(&a1, r1, r2, r3, w);
+            row_taps16(&a2, r2, r3, r4, w);
+            row_taps16(&a3, r3, r4, r5, w);
+            row_taps16(&a4, r4, r5, r6, w);
+            row_taps16(&a5, r5, r6, r7, w);
+            row_taps16(&a6, r6, r7, r8, w);
+            row_taps16(&a7, r7, r8, r9, w);
         }
     }
     if block >= blocks {
@@ -170,10 +170,14 @@ fn forward(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wg: 
     }
     let col0 = kb * 16u;
     let x = u32(x0);
-    store(n, y, x, col0, array(a00, a01, a02, a03));
-    store(n, y, x + 1u, col0, array(a10, a11, a12, a13));
-    store(n, y, x + 2u, col0, array(a20, a21, a22, a23));
-    store(n, y, x + 3u, col0, array(a30, a31, a32, a33));
+    store(n, y, x, col0, a0);
+    store(n, y, x + 1u, col0, a1);
+    store(n, y, x + 2u, col0, a2);
+    store(n, y, x + 3u, col0, a3);
+    store(n, y, x + 4u, col0, a4);
+    store(n, y, x + 5u, col0, a5);
+    store(n, y, x + 6u, col0, a6);
+    store(n, y, x + 7u, col0, a7);
 }
 
 // acc[j] += the 3 taps of a kernel row at one pixel: r0..r2 its row segment,
@@ -194,10 +198,9 @@ fn store_wide(n: u32, y: u32, x: u32, col0: u32, acc: array<vec4<f32>, 8>) {
     store(n, y, x, col0 + 16u, array(acc[4], acc[5], acc[6], acc[7]));
 }
 
-// `forward` with 8 pixels x 32 channels per lane, for convolutions with more
-// than 16 output channels: the 10-value row segment and the 24 weight vec4
-// (three per lane, shuffled) of a (channel, kernel row) feed 4x the
-// multiply-adds of `forward`'s 6 values and 12 vec4.
+// `forward` with 32 channels per lane, for convolutions with more than 16
+// output channels: the same 10-value row segment and 24 weight vec4 (three
+// per lane, shuffled) feed twice the multiply-adds.
 @compute @workgroup_size(64)
 fn forward_wide(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>, @builtin(subgroup_invocation_id) lane: u32) {
     let blocks = p.batch * p.height * p.blocks;

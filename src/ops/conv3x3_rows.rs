@@ -23,13 +23,14 @@ struct Params {
     split_len: u32,
 }
 
-/// Output pixels per lane along a row, and output channels per lane, of
-/// `forward` and `weight_grad`.
-const PIX: usize = 4;
+/// Output pixels per lane along a row, of `forward` and `forward_wide`.
+const PIX: usize = 8;
+/// Output channels per lane of `forward` and `weight_grad`.
 const COLS: usize = 16;
 /// The same of `forward_wide`, for more than `COLS` output channels.
-const WIDE_PIX: usize = 8;
 const WIDE_COLS: usize = 32;
+/// Output pixels per lane of `weight_grad`.
+const WEIGHT_GRAD_PIX: usize = 4;
 const WORKGROUP: usize = 64;
 
 /// Whether the geometry is one this kernel runs (both of its sides are).
@@ -51,11 +52,11 @@ pub(crate) fn gather(
         Side::Forward => (g.c, g.k),
         Side::InputGrad => (g.k, g.c),
     };
-    let (entry, pix, cols) = match dst_channels > COLS {
-        false => ("forward", PIX, COLS),
-        true => ("forward_wide", WIDE_PIX, WIDE_COLS),
+    let (entry, cols) = match dst_channels > COLS {
+        false => ("forward", COLS),
+        true => ("forward_wide", WIDE_COLS),
     };
-    let blocks = g.w.div_ceil(pix);
+    let blocks = g.w.div_ceil(PIX);
     let params = Params {
         src_channels: dim(op, src_channels)?,
         dst_channels: dim(op, dst_channels)?,
@@ -100,7 +101,7 @@ pub(crate) fn gather(
 pub(crate) fn weight_grad(x: &Tensor, grad_out: &Tensor, g: &ConvGeometry) -> Result<Tensor> {
     let op = "conv2d_weight_grad";
     let gpu = x.gpu();
-    let blocks_per_row = g.w.div_ceil(PIX);
+    let blocks_per_row = g.w.div_ceil(WEIGHT_GRAD_PIX);
     let blocks = g.n * g.h * blocks_per_row;
     let col_blocks = g.k.div_ceil(COLS);
     let split_len = split_len(g.c * col_blocks, blocks, 64, 1);
