@@ -110,12 +110,13 @@ fn store(n: u32, y: u32, x: u32, col0: u32, acc: array<vec4<f32>, 4>) {
 }
 
 // acc[j] += the 3 taps of a kernel row at one pixel: r0..r2 its row segment,
-// w[kx * 4 + j] the weights of columns 4j..4j+3 at tap kx
+// w[kx * 4 + j] the weights of columns 4j..4j+3 at tap kx; added in tap
+// order, as the 4-pixel kernel it replaced did
 fn row_taps16(acc: ptr<function, array<vec4<f32>, 4>>, r0: f32, r1: f32, r2: f32, w: array<vec4<f32>, 12>) {
-    (*acc)[0] = fma(vec4(r0), w[0], fma(vec4(r1), w[4], fma(vec4(r2), w[8], (*acc)[0])));
-    (*acc)[1] = fma(vec4(r0), w[1], fma(vec4(r1), w[5], fma(vec4(r2), w[9], (*acc)[1])));
-    (*acc)[2] = fma(vec4(r0), w[2], fma(vec4(r1), w[6], fma(vec4(r2), w[10], (*acc)[2])));
-    (*acc)[3] = fma(vec4(r0), w[3], fma(vec4(r1), w[7], fma(vec4(r2), w[11], (*acc)[3])));
+    (*acc)[0] = fma(vec4(r2), w[8], fma(vec4(r1), w[4], fma(vec4(r0), w[0], (*acc)[0])));
+    (*acc)[1] = fma(vec4(r2), w[9], fma(vec4(r1), w[5], fma(vec4(r0), w[1], (*acc)[1])));
+    (*acc)[2] = fma(vec4(r2), w[10], fma(vec4(r1), w[6], fma(vec4(r0), w[2], (*acc)[2])));
+    (*acc)[3] = fma(vec4(r2), w[11], fma(vec4(r1), w[7], fma(vec4(r0), w[3], (*acc)[3])));
 }
 
 // 8 pixels x 16 channels per lane: the 10-value row segment and the 12
