@@ -202,6 +202,7 @@ fn cases() -> Vec<Case> {
         // three 16-channel and two 32-channel blocks, a row narrower than a
         // block, whole 8-pixel blocks over more than one workgroup, and a
         // partial last block with a partial 16-channel block over two
+        // workgroups
         Case {
             n: 3,
             c: 17,
