@@ -183,7 +183,7 @@ fn forward(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wg: 
 
 // acc[j] += the 3 taps of a kernel row at one pixel: r0..r2 its row segment,
 // w[kx * 8 + j] the weights of columns 4j..4j+3 at tap kx; added last tap
-// first, as since this kernel was written (the order steers training runs)
+// first (the order steers training runs, so it stays)
 fn row_taps(acc: ptr<function, array<vec4<f32>, 8>>, r0: f32, r1: f32, r2: f32, w: array<vec4<f32>, 24>) {
     (*acc)[0] = fma(vec4(r0), w[0], fma(vec4(r1), w[8], fma(vec4(r2), w[16], (*acc)[0])));
     (*acc)[1] = fma(vec4(r0), w[1], fma(vec4(r1), w[9], fma(vec4(r2), w[17], (*acc)[1])));
