@@ -109,6 +109,14 @@ fn store(n: u32, y: u32, x: u32, col0: u32, acc: array<vec4<f32>, 4>) {
     }
 }
 
+// The 10 source values of row sy that an 8-pixel block from x0 meets.
+fn row_segment(plane: u32, sy: i32, x0: i32) -> array<f32, 10> {
+    return array(
+        at(plane, sy, x0 - 1), at(plane, sy, x0), at(plane, sy, x0 + 1), at(plane, sy, x0 + 2), at(plane, sy, x0 + 3),
+        at(plane, sy, x0 + 4), at(plane, sy, x0 + 5), at(plane, sy, x0 + 6), at(plane, sy, x0 + 7), at(plane, sy, x0 + 8),
+    );
+}
+
 // acc[j] += the 3 taps of a kernel row at one pixel: r0..r2 its row segment,
 // w[kx * 4 + j] the weights of columns 4j..4j+3 at tap kx; added in tap
 // order, as the 4-pixel kernel it replaced did
@@ -146,24 +154,15 @@ fn forward(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wg: 
                 subgroupShuffle(hi, 0u), subgroupShuffle(hi, 1u), subgroupShuffle(hi, 2u), subgroupShuffle(hi, 3u),
             );
             let sy = i32(y + ky) - 1;
-            let r0 = at(plane, sy, x0 - 1);
-            let r1 = at(plane, sy, x0);
-            let r2 = at(plane, sy, x0 + 1);
-            let r3 = at(plane, sy, x0 + 2);
-            let r4 = at(plane, sy, x0 + 3);
-            let r5 = at(plane, sy, x0 + 4);
-            let r6 = at(plane, sy, x0 + 5);
-            let r7 = at(plane, sy, x0 + 6);
-            let r8 = at(plane, sy, x0 + 7);
-            let r9 = at(plane, sy, x0 + 8);
-            row_taps16(&a0, r0, r1, r2, w);
-            row_taps16(&a1, r1, r2, r3, w);
-            row_taps16(&a2, r2, r3, r4, w);
-            row_taps16(&a3, r3, r4, r5, w);
-            row_taps16(&a4, r4, r5, r6, w);
-            row_taps16(&a5, r5, r6, r7, w);
-            row_taps16(&a6, r6, r7, r8, w);
-            row_taps16(&a7, r7, r8, r9, w);
+            let r = row_segment(plane, sy, x0);
+            row_taps16(&a0, r[0], r[1], r[2], w);
+            row_taps16(&a1, r[1], r[2], r[3], w);
+            row_taps16(&a2, r[2], r[3], r[4], w);
+            row_taps16(&a3, r[3], r[4], r[5], w);
+            row_taps16(&a4, r[4], r[5], r[6], w);
+            row_taps16(&a5, r[5], r[6], r[7], w);
+            row_taps16(&a6, r[6], r[7], r[8], w);
+            row_taps16(&a7, r[7], r[8], r[9], w);
         }
     }
     if block >= blocks {
@@ -231,24 +230,15 @@ fn forward_wide(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id)
                 subgroupShuffle(l2, 4u), subgroupShuffle(l2, 5u), subgroupShuffle(l2, 6u), subgroupShuffle(l2, 7u),
             );
             let sy = i32(y + ky) - 1;
-            let r0 = at(plane, sy, x0 - 1);
-            let r1 = at(plane, sy, x0);
-            let r2 = at(plane, sy, x0 + 1);
-            let r3 = at(plane, sy, x0 + 2);
-            let r4 = at(plane, sy, x0 + 3);
-            let r5 = at(plane, sy, x0 + 4);
-            let r6 = at(plane, sy, x0 + 5);
-            let r7 = at(plane, sy, x0 + 6);
-            let r8 = at(plane, sy, x0 + 7);
-            let r9 = at(plane, sy, x0 + 8);
-            row_taps(&a0, r0, r1, r2, w);
-            row_taps(&a1, r1, r2, r3, w);
-            row_taps(&a2, r2, r3, r4, w);
-            row_taps(&a3, r3, r4, r5, w);
-            row_taps(&a4, r4, r5, r6, w);
-            row_taps(&a5, r5, r6, r7, w);
-            row_taps(&a6, r6, r7, r8, w);
-            row_taps(&a7, r7, r8, r9, w);
+            let r = row_segment(plane, sy, x0);
+            row_taps(&a0, r[0], r[1], r[2], w);
+            row_taps(&a1, r[1], r[2], r[3], w);
+            row_taps(&a2, r[2], r[3], r[4], w);
+            row_taps(&a3, r[3], r[4], r[5], w);
+            row_taps(&a4, r[4], r[5], r[6], w);
+            row_taps(&a5, r[5], r[6], r[7], w);
+            row_taps(&a6, r[6], r[7], r[8], w);
+            row_taps(&a7, r[7], r[8], r[9], w);
         }
     }
     if block >= blocks {
