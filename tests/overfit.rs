@@ -9,7 +9,9 @@
 //! are under 1 px). It was 3.9 px (5.8 px with earlier kernels) while the
 //! capped keypoint RoIs were drawn from the positives only, and 1.74 px once
 //! the GT box was always one of them (2026-12-16; 2.34 px with the images of
-//! seed 22 instead of 21).
+//! seed 22 instead of 21). The per-landmark errors are printed, and
+//! `ROPE_OVERFIT_SEED` renders other images, to tell a numerics change that
+//! makes the fit worse from one that only moves which landmarks are stuck.
 
 use std::collections::BTreeMap;
 
@@ -58,7 +60,7 @@ fn eight_images_are_overfitted_every_loss_part_falls() {
         train: 8,
         test: 0,
         background: Background::Procedural,
-        seed: 21,
+        seed: env_or("ROPE_OVERFIT_SEED", 21) as u64,
         width: 320,
         height: 240,
         ..SynthConfig::default()
@@ -136,6 +138,9 @@ fn eight_images_are_overfitted_every_loss_part_falls() {
         }
     }
     let mean = errors.iter().sum::<f64>() / errors.len() as f64;
+    let mut sorted = errors.clone();
+    sorted.sort_by(f64::total_cmp);
+    eprintln!("landmark errors, image by image: {errors:.1?}\nsorted: {sorted:.2?}");
     eprintln!("mean landmark error {mean:.2} px");
     assert!(mean < 3.0, "mean landmark error {mean:.2} px");
     // Box regression starts near 0 (the first positives are mostly the GT
