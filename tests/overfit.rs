@@ -3,7 +3,8 @@
 //! must detect every image, and head 1's landmarks must come within 3 px of
 //! the truth on average. The images are 320 x 240 (the cpu config's network
 //! resolution, with the camera scaled to match) and go in unscaled, to keep
-//! the test within CI time (4 to 7 minutes on 2 cores).
+//! the test within CI time (4 to 11 minutes on 2 cores, with the day's
+//! machine).
 //!
 //! The mean is dominated by a few landmarks that are still 12-37 px off (most
 //! are under 1 px). It was 3.9 px (5.8 px with earlier kernels) while the
