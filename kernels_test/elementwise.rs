@@ -185,7 +185,8 @@ fn reductions_match_reference() {
             1e-6,
         );
     }
-    for s in SHAPES {
+    // the last shape gives each lane of channel_reduce4 a run of several vec4
+    for s in SHAPES.into_iter().chain([[2, 3, 36, 37]]) {
         let n: usize = s.iter().product();
         let (a, b) = (random(&mut r, n), random(&mut r, n));
         let m = random(&mut r, s[1]);
@@ -222,6 +223,13 @@ fn reductions_match_reference() {
                 1e-5,
             );
         }
+        let both = reduce::channel_sum(&ta, ValueAndCenteredProduct(&tb, &tm), 1.0).unwrap();
+        assert_close(
+            "channel_sum (value, centred product)",
+            &download(&both),
+            &[want[0].clone(), want[3].clone()].concat(),
+            1e-5,
+        );
     }
 }
 

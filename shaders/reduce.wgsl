@@ -2,15 +2,17 @@
 // inner = H*W), one workgroup per channel with a fixed-order tree, so results are
 // deterministic. They serve bias gradients, batch-norm statistics and sum / mean.
 // `channel_reduce4` reads four elements per load where inner and count are
-// multiples of 4: lavapipe's cost is per load, not per byte.
+// multiples of 4: lavapipe's cost is per load, not per byte. What is summed is
+// an override constant, so each pipeline carries only its own term.
+
+// 0: sum x; 1: sum (x - m[c])^2; 2: sum x * y; 3: sum x * (y - m[c]);
+// 4: both sum x and sum x * (y - m[c]), the second written after all channels
+override mode: u32;
 
 struct Params {
     outer: u32,
     channels: u32,
     inner: u32,
-    // 0: sum x; 1: sum (x - m[c])^2; 2: sum x * y; 3: sum x * (y - m[c]);
-    // 4: both sum x and sum x * (y - m[c]), the second written after all channels
-    mode: u32,
     scale: f32,
     // elements at flat index >= count are skipped (a ragged last chunk of a flat sum)
     count: u32,
@@ -30,7 +32,7 @@ var<workgroup> partial: array<vec2<f32>, 256>;
 // (term, second term of mode 4) summed over the elements of xv that `w` marks
 // with 1 (one element or four; unmarked elements of xv and yv are 0)
 fn term(xv: vec4<f32>, yv: vec4<f32>, mc: f32, w: vec4<f32>) -> vec2<f32> {
-    switch p.mode {
+    switch mode {
         case 1u: {
             let d = (xv - mc) * w;
             return vec2(dot(d, d), 0.0);
@@ -56,7 +58,7 @@ fn channel_of(wg: vec3<u32>, groups: vec3<u32>) -> u32 {
 
 // m[c] where the mode reads it (m may be a one-element dummy otherwise)
 fn mean_of(c: u32) -> f32 {
-    if p.mode == 1u || p.mode >= 3u {
+    if mode == 1u || mode >= 3u {
         return m[c];
     }
     return 0.0;
@@ -74,7 +76,7 @@ fn finish(lane: u32, c: u32, acc: vec2<f32>) {
     }
     if lane == 0u && c < p.channels {
         out[c] = partial[0].x * p.scale;
-        if p.mode == 4u {
+        if mode == 4u {
             out[p.channels + c] = partial[0].y * p.scale;
         }
     }
@@ -92,7 +94,7 @@ fn channel_reduce(@builtin(local_invocation_index) lane: u32, @builtin(workgroup
             let i = ((j / p.inner) * p.channels + c) * p.inner + j % p.inner;
             if i < p.count {
                 var yv = 0.0;
-                if p.mode >= 2u {
+                if mode >= 2u {
                     yv = y[i];
                 }
                 acc += term(vec4(x[i], 0.0, 0.0, 0.0), vec4(yv, 0.0, 0.0, 0.0), mc, vec4(1.0, 0.0, 0.0, 0.0));
@@ -112,9 +114,13 @@ fn channel_reduce4(@builtin(local_invocation_index) lane: u32, @builtin(workgrou
         for (var o = 0u; o < p.outer; o++) {
             let base = (o * p.channels + c) * inner;
             let end = min(base + inner, p.count / 4u);
-            for (var i = base + lane; i < end; i += 256u) {
+            // each lane adds a contiguous run of the channel's vec4s: on
+            // lavapipe that outruns lanes interleaved vec4 by vec4
+            let run = (inner + 255u) / 256u;
+            let start = base + lane * run;
+            for (var i = start; i < min(start + run, end); i++) {
                 var yv = vec4(0.0);
-                if p.mode >= 2u {
+                if mode >= 2u {
                     yv = y4[i];
                 }
                 acc += term(x4[i], yv, mc, vec4(1.0));

@@ -21,7 +21,7 @@ pub mod soft_argmax;
 pub mod softmax;
 
 use crate::error::Result;
-use crate::gpu::{Binding, Dispatch, Gpu, WORKGROUP};
+use crate::gpu::{Binding, Constants, Dispatch, Gpu, WORKGROUP};
 use crate::shaders::Shader;
 use crate::tensor::Tensor;
 
@@ -34,11 +34,24 @@ pub(crate) fn launch<P: bytemuck::Pod>(
     tensors: &[&Tensor],
     groups: [u32; 3],
 ) -> Result<()> {
+    launch_specialized(gpu, shader, entry, &[], params, tensors, groups)
+}
+
+/// `launch` of the pipeline that fixes the shader's override `constants`.
+pub(crate) fn launch_specialized<P: bytemuck::Pod>(
+    gpu: &Gpu,
+    shader: &'static Shader,
+    entry: &'static str,
+    constants: Constants,
+    params: &P,
+    tensors: &[&Tensor],
+    groups: [u32; 3],
+) -> Result<()> {
     let buffers: Vec<Binding> = tensors.iter().map(|t| t.binding()).collect();
     gpu.dispatch(&Dispatch {
         shader,
         entry,
-        constants: &[],
+        constants,
         params: bytemuck::bytes_of(params),
         buffers: &buffers,
         groups,

@@ -2,7 +2,7 @@
 //! whole-tensor sum / mean, all in a fixed order so results are deterministic.
 
 use crate::error::{shape_err, Result};
-use crate::ops::{dim, launch};
+use crate::ops::{dim, launch_specialized};
 use crate::shaders;
 use crate::tensor::{DType, Tensor};
 
@@ -12,7 +12,6 @@ struct Params {
     outer: u32,
     channels: u32,
     inner: u32,
-    mode: u32,
     scale: f32,
     count: u32,
 }
@@ -30,6 +29,15 @@ pub enum Term<'a> {
     /// sums of x first (batch norm's backward needs the pair).
     ValueAndCenteredProduct(&'a Tensor, &'a Tensor),
 }
+
+/// The shader's `mode` override for each `Term`, in the order `reduce` numbers them.
+const MODES: [crate::gpu::Constants; 5] = [
+    &[("mode", 0.0)],
+    &[("mode", 1.0)],
+    &[("mode", 2.0)],
+    &[("mode", 3.0)],
+    &[("mode", 4.0)],
+];
 
 /// [outer, channels, inner] view of an [N, C, ...] tensor (a 2-D [M, C] has inner 1).
 fn channel_view(op: &'static str, x: &Tensor) -> Result<[usize; 3]> {
@@ -77,7 +85,6 @@ fn reduce(
         outer: dim(op, view[0])?,
         channels: dim(op, view[1])?,
         inner: dim(op, view[2])?,
-        mode,
         scale,
         count: dim(op, count)?,
     };
@@ -88,10 +95,11 @@ fn reduce(
     } else {
         "channel_reduce"
     };
-    launch(
+    launch_specialized(
         gpu,
         &shaders::REDUCE,
         entry,
+        MODES[mode],
         &params,
         &[x, y, m, &out],
         gpu.grid(view[1] as u64, 1)?,
