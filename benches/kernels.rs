@@ -140,8 +140,8 @@ fn memory_benches(c: &mut Criterion) {
             drop(channel_sum(&x, Term::Value, 1.0).unwrap())
         }))
     });
-    // statistics (2 reads) + normalise (read + write)
-    g.throughput(Throughput::Bytes(4 * bytes));
+    // statistics (1 read) + normalise (read + write)
+    g.throughput(Throughput::Bytes(3 * bytes));
     g.bench_function("batch_norm train forward 4x16x120x160", |bch| {
         bch.iter_custom(timed(&gpu, &mut || {
             let stats = batch_stats(&x, 1e-5).unwrap();

@@ -195,26 +195,15 @@ fn reductions_match_reference() {
             upload(&gpu, &b, &s),
             upload(&gpu, &m, &[s[1]]),
         );
-        let mut want = [
-            vec![0.0; s[1]],
-            vec![0.0; s[1]],
-            vec![0.0; s[1]],
-            vec![0.0; s[1]],
-        ];
+        let mut want = [vec![0.0; s[1]], vec![0.0; s[1]], vec![0.0; s[1]]];
         for i in 0..n {
             let c = channel_of(s, i);
             want[0][c] += a[i];
-            want[1][c] += (a[i] - m[c]).powi(2);
-            want[2][c] += a[i] * b[i];
-            want[3][c] += a[i] * (b[i] - m[c]);
+            want[1][c] += a[i] * b[i];
+            want[2][c] += a[i] * (b[i] - m[c]);
         }
         use reduce::Term::*;
-        let terms = [
-            Value,
-            SquaredDeviation(&tm),
-            Product(&tb),
-            CenteredProduct(&tb, &tm),
-        ];
+        let terms = [Value, Product(&tb), CenteredProduct(&tb, &tm)];
         for (term, want) in terms.into_iter().zip(&want) {
             assert_close(
                 "channel_sum",
@@ -227,9 +216,32 @@ fn reductions_match_reference() {
         assert_close(
             "channel_sum (value, centred product)",
             &download(&both),
-            &[want[0].clone(), want[3].clone()].concat(),
+            &[want[0].clone(), want[2].clone()].concat(),
             1e-5,
         );
+        // far from zero too, where sum x^2 - (sum x)^2 / n would cancel
+        for offset in [0.0, 300.0] {
+            let x: Vec<f64> = a.iter().map(|v| (v + offset) as f32 as f64).collect();
+            let per_channel = (n / s[1]) as f64;
+            let mut mean = vec![0.0; s[1]];
+            (0..n).for_each(|i| mean[channel_of(s, i)] += x[i] / per_channel);
+            let mut variance = vec![0.0; s[1]];
+            (0..n).for_each(|i| {
+                let c = channel_of(s, i);
+                variance[c] += (x[i] - mean[c]).powi(2) / per_channel;
+            });
+            let moments =
+                reduce::channel_sum(&upload(&gpu, &x, &s), Moments, 1.0 / per_channel as f32);
+            let got = download(&moments.unwrap());
+            let c = s[1];
+            assert_close(&format!("mean {s:?} + {offset}"), &got[..c], &mean, 1e-5);
+            assert_close(
+                &format!("variance {s:?} + {offset}"),
+                &got[c..],
+                &variance,
+                1e-5,
+            );
+        }
     }
 }
 

@@ -5,8 +5,11 @@
 // multiples of 4: lavapipe's cost is per load, not per byte. What is summed is
 // an override constant, so each pipeline carries only its own term.
 
-// 0: sum x; 1: sum (x - m[c])^2; 2: sum x * y; 3: sum x * (y - m[c]);
-// 4: both sum x and sum x * (y - m[c]), the second written after all channels
+// 0: sum x; 1: mean and biased variance (scale = 1 / count per channel) in one
+// pass, from the sums of x - k and (x - k)^2 with k the channel's first
+// element, which keeps the variance's subtraction from cancelling where
+// |mean| >> std; 2: sum x * y; 3: sum x * (y - m[c]); 4: both sum x and
+// sum x * (y - m[c]). Modes 1 and 4 write their second result after all channels.
 override mode: u32;
 
 struct Params {
@@ -29,13 +32,13 @@ struct Params {
 
 var<workgroup> partial: array<vec2<f32>, 256>;
 
-// (term, second term of mode 4) summed over the elements of xv that `w` marks
-// with 1 (one element or four; unmarked elements of xv and yv are 0)
+// (term, second term of modes 1 and 4) summed over the elements of xv that
+// `w` marks with 1 (one element or four; unmarked elements of xv and yv are 0)
 fn term(xv: vec4<f32>, yv: vec4<f32>, mc: f32, w: vec4<f32>) -> vec2<f32> {
     switch mode {
         case 1u: {
             let d = (xv - mc) * w;
-            return vec2(dot(d, d), 0.0);
+            return vec2(dot(d, vec4(1.0)), dot(d, d));
         }
         case 2u: {
             return vec2(dot(xv, yv), 0.0);
@@ -56,16 +59,24 @@ fn channel_of(wg: vec3<u32>, groups: vec3<u32>) -> u32 {
     return wg.x + wg.y * groups.x;
 }
 
-// m[c] where the mode reads it (m may be a one-element dummy otherwise)
-fn mean_of(c: u32) -> f32 {
-    if mode == 1u || mode >= 3u {
-        return m[c];
+// What the mode subtracts from x: the channel's first element, or m[c] (m
+// may be a one-element dummy where the mode does not read it)
+fn center(c: u32, first: f32) -> f32 {
+    switch mode {
+        case 1u: {
+            return first;
+        }
+        case 3u, 4u: {
+            return m[c];
+        }
+        default: {
+            return 0.0;
+        }
     }
-    return 0.0;
 }
 
 // Adds the lanes' partial sums in a fixed tree and writes channel c's result(s).
-fn finish(lane: u32, c: u32, acc: vec2<f32>) {
+fn finish(lane: u32, c: u32, mc: f32, acc: vec2<f32>) {
     partial[lane] = acc;
     workgroupBarrier();
     for (var stride = 128u; stride > 0u; stride >>= 1u) {
@@ -75,9 +86,19 @@ fn finish(lane: u32, c: u32, acc: vec2<f32>) {
         workgroupBarrier();
     }
     if lane == 0u && c < p.channels {
-        out[c] = partial[0].x * p.scale;
-        if mode == 4u {
-            out[p.channels + c] = partial[0].y * p.scale;
+        let sums = partial[0] * p.scale;
+        switch mode {
+            case 1u: {
+                out[c] = mc + sums.x;
+                out[p.channels + c] = max(sums.y - sums.x * sums.x, 0.0);
+            }
+            case 4u: {
+                out[c] = sums.x;
+                out[p.channels + c] = sums.y;
+            }
+            default: {
+                out[c] = sums.x;
+            }
         }
     }
 }
@@ -86,8 +107,9 @@ fn finish(lane: u32, c: u32, acc: vec2<f32>) {
 fn channel_reduce(@builtin(local_invocation_index) lane: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let c = channel_of(wg, groups);
     var acc = vec2(0.0);
+    var mc = 0.0;
     if c < p.channels {
-        let mc = mean_of(c);
+        mc = center(c, x[c * p.inner]);
         // lanes stride over the whole (outer, inner) plane of the channel, so
         // that a short inner extent (1 for an [M, C] matrix) keeps them busy
         for (var j = lane; j < p.outer * p.inner; j += 256u) {
@@ -101,16 +123,17 @@ fn channel_reduce(@builtin(local_invocation_index) lane: u32, @builtin(workgroup
             }
         }
     }
-    finish(lane, c, acc);
+    finish(lane, c, mc, acc);
 }
 
 @compute @workgroup_size(256)
 fn channel_reduce4(@builtin(local_invocation_index) lane: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let c = channel_of(wg, groups);
     var acc = vec2(0.0);
+    var mc = 0.0;
     if c < p.channels {
-        let mc = mean_of(c);
         let inner = p.inner / 4u;
+        mc = center(c, x4[c * inner].x);
         for (var o = 0u; o < p.outer; o++) {
             let base = (o * p.channels + c) * inner;
             let end = min(base + inner, p.count / 4u);
@@ -127,5 +150,5 @@ fn channel_reduce4(@builtin(local_invocation_index) lane: u32, @builtin(workgrou
             }
         }
     }
-    finish(lane, c, acc);
+    finish(lane, c, mc, acc);
 }

@@ -74,12 +74,20 @@ fn entry_and_grid(
     Ok((flat, per_element(x.gpu(), x.numel())?))
 }
 
+/// The two [c] halves of a [2 * c] per-channel result.
+fn halves(both: &Tensor, c: usize) -> Result<(Tensor, Tensor)> {
+    let rows = both.reshape(&[1, 2 * c])?;
+    Ok((
+        slice(&rows, 0, c)?.reshape(&[c])?,
+        slice(&rows, c, c)?.reshape(&[c])?,
+    ))
+}
+
 /// Batch statistics of x: mean and biased variance per channel.
 pub fn batch_stats(x: &Tensor, eps: f32) -> Result<Stats> {
-    let [n, _, h, w] = x.dims4("batch_norm")?;
-    let inv = 1.0 / (n * h * w) as f32;
-    let mean = channel_sum(x, Term::Value, inv)?;
-    let variance = channel_sum(x, Term::SquaredDeviation(&mean), inv)?;
+    let [n, c, h, w] = x.dims4("batch_norm")?;
+    let moments = channel_sum(x, Term::Moments, 1.0 / (n * h * w) as f32)?;
+    let (mean, variance) = halves(&moments, c)?;
     Ok(Stats {
         mean,
         variance,
@@ -161,10 +169,7 @@ pub fn normalize_backward(
         );
     }
     let sums = channel_sum(grad, Term::ValueAndCenteredProduct(x, &stats.mean), 1.0)?;
-    let c = gamma.numel();
-    let halves = sums.reshape(&[1, 2 * c])?;
-    let grad_beta = slice(&halves, 0, c)?.reshape(&[c])?;
-    let centered = slice(&halves, c, c)?.reshape(&[c])?;
+    let (grad_beta, centered) = halves(&sums, gamma.numel())?;
     let grad_x = Tensor::empty(x.gpu(), op, x.shape(), DType::F32)?;
     let t = [
         x,

@@ -19,8 +19,9 @@ struct Params {
 /// What is summed per channel.
 pub enum Term<'a> {
     Value,
-    /// (x - mean[c])^2
-    SquaredDeviation(&'a Tensor),
+    /// The mean and the biased variance in one pass (`scale` must be 1 / the
+    /// count per channel): the result is [2 * C], the means first.
+    Moments,
     /// x * y
     Product(&'a Tensor),
     /// x * (y - mean[c])
@@ -74,7 +75,7 @@ fn reduce(
     let gpu = x.gpu();
     let (mode, y, m) = match term {
         Term::Value => (0, x, x),
-        Term::SquaredDeviation(mean) => (1, x, per_channel(op, mean, view)?),
+        Term::Moments => (1, x, x),
         Term::Product(y) => (2, same_shape(op, x, y)?, x),
         Term::CenteredProduct(y, mean) => (3, same_shape(op, x, y)?, per_channel(op, mean, view)?),
         Term::ValueAndCenteredProduct(y, mean) => {
@@ -88,7 +89,7 @@ fn reduce(
         scale,
         count: dim(op, count)?,
     };
-    let outputs = if mode == 4 { 2 } else { 1 };
+    let outputs = if mode == 1 || mode == 4 { 2 } else { 1 };
     let out = Tensor::empty(gpu, op, &[outputs * view[1]], DType::F32)?;
     let entry = if view[2].is_multiple_of(4) && count.is_multiple_of(4) {
         "channel_reduce4"
