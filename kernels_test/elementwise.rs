@@ -230,8 +230,7 @@ fn reductions_match_reference() {
                 let c = channel_of(s, i);
                 variance[c] += (x[i] - mean[c]).powi(2) / per_channel;
             });
-            let moments =
-                reduce::channel_sum(&upload(&gpu, &x, &s), Moments, 1.0 / per_channel as f32);
+            let moments = reduce::channel_moments(&upload(&gpu, &x, &s));
             let got = download(&moments.unwrap());
             let c = s[1];
             assert_close(&format!("mean {s:?} + {offset}"), &got[..c], &mean, 1e-5);

@@ -5,7 +5,7 @@ use crate::error::{shape_err, Result};
 use crate::gpu::WORKGROUP;
 use crate::ops::channels::slice;
 use crate::ops::elementwise::{inv_sqrt, mul};
-use crate::ops::reduce::{channel_sum, Term};
+use crate::ops::reduce::{channel_moments, channel_sum, Term};
 use crate::ops::{dim, launch, per_element};
 use crate::shaders;
 use crate::tensor::{DType, Tensor};
@@ -85,9 +85,8 @@ fn halves(both: &Tensor, c: usize) -> Result<(Tensor, Tensor)> {
 
 /// Batch statistics of x: mean and biased variance per channel.
 pub fn batch_stats(x: &Tensor, eps: f32) -> Result<Stats> {
-    let [n, c, h, w] = x.dims4("batch_norm")?;
-    let moments = channel_sum(x, Term::Moments, 1.0 / (n * h * w) as f32)?;
-    let (mean, variance) = halves(&moments, c)?;
+    let c = x.dims4("batch_norm")?[1];
+    let (mean, variance) = halves(&channel_moments(x)?, c)?;
     Ok(Stats {
         mean,
         variance,

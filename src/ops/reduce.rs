@@ -19,8 +19,8 @@ struct Params {
 /// What is summed per channel.
 pub enum Term<'a> {
     Value,
-    /// The mean and the biased variance in one pass (`scale` must be 1 / the
-    /// count per channel): the result is [2 * C], the means first.
+    /// The mean and the biased variance in one pass; only `channel_moments`
+    /// gives it the scale it needs.
     Moments,
     /// x * y
     Product(&'a Tensor),
@@ -112,6 +112,14 @@ fn reduce(
 pub fn channel_sum(x: &Tensor, term: Term, scale: f32) -> Result<Tensor> {
     let view = channel_view("channel_sum", x)?;
     reduce("channel_sum", x, view, x.numel(), term, scale)
+}
+
+/// Mean and biased variance per channel in one pass: [N, C, ...] -> [2 * C],
+/// the means first.
+pub fn channel_moments(x: &Tensor) -> Result<Tensor> {
+    let view = channel_view("channel_moments", x)?;
+    let scale = 1.0 / (view[0] * view[2]) as f32;
+    reduce("channel_moments", x, view, x.numel(), Term::Moments, scale)
 }
 
 /// Elements one workgroup adds in the first pass of a whole-tensor sum.
