@@ -1,20 +1,26 @@
 #!/usr/bin/env python3
 """Summarises a training log (train_log.jsonl of a `rope-gpu train --out` folder).
 
-    python3 tools/train_log_summary.py runs/elbow13/train_log.jsonl [WINDOW]
+    python3 tools/train_log_summary.py runs/elbow13/train_log.jsonl [WINDOW [PARENT_LOG]]
 
 Prints the mean of every loss part over windows of WINDOW steps (default
 500), then each validation. Single steps are too noisy to compare runs by
 (batches of 4 images); window means are what weights/README.md quotes.
 The columns are the loss parts the log has (an mv1 / mv2 run has one
 keypoint head).
+
+With PARENT_LOG, the log of the run this one branched from
+(tools/branch_run.py), the means are of this run's loss minus the
+parent's, over the steps both ran after the branch: the two saw the same
+batches there, so the difference is far less noisy than either run's loss.
 """
 import json
 import sys
 
 PARTS = ["keypoint_1", "keypoint_2", "keypoint_3", "box_classifier", "box_regression",
          "rpn_objectness", "rpn_box", "loss"]
-USAGE = "usage: python3 tools/train_log_summary.py TRAIN_LOG.jsonl [WINDOW, a whole number of steps > 0]"
+USAGE = ("usage: python3 tools/train_log_summary.py TRAIN_LOG.jsonl "
+         "[WINDOW, a whole number of steps > 0 [PARENT_LOG.jsonl]]")
 
 
 def read(path):
@@ -36,15 +42,20 @@ def read(path):
 
 
 def main():
-    if len(sys.argv) not in (2, 3):
+    if len(sys.argv) not in (2, 3, 4):
         sys.exit(USAGE)
-    window = sys.argv[2] if len(sys.argv) == 3 else "500"
+    window = sys.argv[2] if len(sys.argv) >= 3 else "500"
     if not window.isdigit() or int(window) == 0:
         sys.exit(f"window {window!r}: {USAGE}")
     window = int(window)
     steps, validations = read(sys.argv[1])
+    if len(sys.argv) == 4:
+        parent, _ = read(sys.argv[3])
+        # the steps before the branch are the parent's own lines, copied
+        steps = {s: {k: v - parent[s][k] if k in PARTS else v for k, v in row.items()}
+                 for s, row in steps.items() if s in parent and row != parent[s]}
     if not steps:
-        sys.exit(f"{sys.argv[1]}: no training steps logged")
+        sys.exit(f"{sys.argv[1]}: no training steps logged" + (" after the branch" if len(sys.argv) == 4 else ""))
     parts = [p for p in PARTS if all(p in row for row in steps.values())]
     print("steps".ljust(13) + "".join(p.rjust(15) for p in parts + ["lr"]))
     for start in range(0, max(steps) + 1, window):
