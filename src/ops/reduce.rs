@@ -19,9 +19,6 @@ struct Params {
 /// What is summed per channel.
 pub enum Term<'a> {
     Value,
-    /// The mean and the biased variance in one pass; only `channel_moments`
-    /// gives it the scale it needs.
-    Moments,
     /// x * y
     Product(&'a Tensor),
     /// x * (y - mean[c])
@@ -31,14 +28,37 @@ pub enum Term<'a> {
     ValueAndCenteredProduct(&'a Tensor, &'a Tensor),
 }
 
-/// The shader's `mode` override for each `Term`, in the order `reduce` numbers them.
-const MODES: [crate::gpu::Constants; 5] = [
-    &[("mode", 0.0)],
-    &[("mode", 1.0)],
-    &[("mode", 2.0)],
-    &[("mode", 3.0)],
-    &[("mode", 4.0)],
-];
+/// The shader's `mode` override: the `Term`s, and the moments (sums of x and
+/// x^2), which only `channel_moments` can scale right.
+#[derive(Clone, Copy)]
+enum Mode {
+    Value,
+    Moments,
+    Product,
+    CenteredProduct,
+    ValueAndCenteredProduct,
+}
+
+impl Mode {
+    fn constants(self) -> crate::gpu::Constants {
+        const MODES: [crate::gpu::Constants; 5] = [
+            &[("mode", 0.0)],
+            &[("mode", 1.0)],
+            &[("mode", 2.0)],
+            &[("mode", 3.0)],
+            &[("mode", 4.0)],
+        ];
+        MODES[self as usize]
+    }
+
+    /// Sums per channel: the moments and the value-and-product pair give two.
+    fn outputs(self) -> usize {
+        match self {
+            Mode::Moments | Mode::ValueAndCenteredProduct => 2,
+            _ => 1,
+        }
+    }
+}
 
 /// [outer, channels, inner] view of an [N, C, ...] tensor (a 2-D [M, C] has inner 1).
 fn channel_view(op: &'static str, x: &Tensor) -> Result<[usize; 3]> {
@@ -63,35 +83,48 @@ fn per_channel<'a>(op: &'static str, mean: &'a Tensor, view: [usize; 3]) -> Resu
     Ok(mean)
 }
 
+/// `term`'s mode and its operands y and m (m: the per-channel mean where the
+/// mode reads one), shapes checked.
+fn operands<'a>(
+    op: &'static str,
+    x: &'a Tensor,
+    view: [usize; 3],
+    term: Term<'a>,
+) -> Result<(Mode, &'a Tensor, &'a Tensor)> {
+    Ok(match term {
+        Term::Value => (Mode::Value, x, x),
+        Term::Product(y) => (Mode::Product, same_shape(op, x, y)?, x),
+        Term::CenteredProduct(y, mean) => (
+            Mode::CenteredProduct,
+            same_shape(op, x, y)?,
+            per_channel(op, mean, view)?,
+        ),
+        Term::ValueAndCenteredProduct(y, mean) => (
+            Mode::ValueAndCenteredProduct,
+            same_shape(op, x, y)?,
+            per_channel(op, mean, view)?,
+        ),
+    })
+}
+
 fn reduce(
     op: &'static str,
-    x: &Tensor,
+    [x, y, m]: [&Tensor; 3],
     view: [usize; 3],
-    count: usize,
-    term: Term,
+    mode: Mode,
     scale: f32,
 ) -> Result<Tensor> {
     x.expect_dtype(op, DType::F32)?;
     let gpu = x.gpu();
-    let (mode, y, m) = match term {
-        Term::Value => (0, x, x),
-        Term::Moments => (1, x, x),
-        Term::Product(y) => (2, same_shape(op, x, y)?, x),
-        Term::CenteredProduct(y, mean) => (3, same_shape(op, x, y)?, per_channel(op, mean, view)?),
-        Term::ValueAndCenteredProduct(y, mean) => {
-            (4, same_shape(op, x, y)?, per_channel(op, mean, view)?)
-        }
-    };
     let params = Params {
         outer: dim(op, view[0])?,
         channels: dim(op, view[1])?,
         inner: dim(op, view[2])?,
         scale,
-        count: dim(op, count)?,
+        count: dim(op, x.numel())?,
     };
-    let outputs = if mode == 1 || mode == 4 { 2 } else { 1 };
-    let out = Tensor::empty(gpu, op, &[outputs * view[1]], DType::F32)?;
-    let entry = if view[2].is_multiple_of(4) && count.is_multiple_of(4) {
+    let out = Tensor::empty(gpu, op, &[mode.outputs() * view[1]], DType::F32)?;
+    let entry = if view[2].is_multiple_of(4) && x.numel().is_multiple_of(4) {
         "channel_reduce4"
     } else {
         "channel_reduce"
@@ -100,7 +133,7 @@ fn reduce(
         gpu,
         &shaders::REDUCE,
         entry,
-        MODES[mode],
+        mode.constants(),
         &params,
         &[x, y, m, &out],
         gpu.grid(view[1] as u64, 1)?,
@@ -110,8 +143,10 @@ fn reduce(
 
 /// Per-channel sum over every dim but the second, times `scale`: [N, C, ...] -> [C].
 pub fn channel_sum(x: &Tensor, term: Term, scale: f32) -> Result<Tensor> {
-    let view = channel_view("channel_sum", x)?;
-    reduce("channel_sum", x, view, x.numel(), term, scale)
+    let op = "channel_sum";
+    let view = channel_view(op, x)?;
+    let (mode, y, m) = operands(op, x, view, term)?;
+    reduce(op, [x, y, m], view, mode, scale)
 }
 
 /// Mean and biased variance per channel in one pass: [N, C, ...] -> [2 * C],
@@ -119,7 +154,7 @@ pub fn channel_sum(x: &Tensor, term: Term, scale: f32) -> Result<Tensor> {
 pub fn channel_moments(x: &Tensor) -> Result<Tensor> {
     let view = channel_view("channel_moments", x)?;
     let scale = 1.0 / (view[0] * view[2]) as f32;
-    reduce("channel_moments", x, view, x.numel(), Term::Moments, scale)
+    reduce("channel_moments", [x; 3], view, Mode::Moments, scale)
 }
 
 /// Elements one workgroup adds in the first pass of a whole-tensor sum.
@@ -129,11 +164,11 @@ const CHUNK: usize = 4096;
 pub fn sum_scaled(x: &Tensor, scale: f32) -> Result<Tensor> {
     let n = x.numel();
     if n <= CHUNK {
-        return reduce("sum", x, [1, 1, n], n, Term::Value, scale);
+        return reduce("sum", [x; 3], [1, 1, n], Mode::Value, scale);
     }
     let chunks = n.div_ceil(CHUNK);
-    let partial = reduce("sum", x, [1, chunks, CHUNK], n, Term::Value, 1.0)?;
-    reduce("sum", &partial, [1, 1, chunks], chunks, Term::Value, scale)
+    let partial = reduce("sum", [x; 3], [1, chunks, CHUNK], Mode::Value, 1.0)?;
+    reduce("sum", [&partial; 3], [1, 1, chunks], Mode::Value, scale)
 }
 
 /// Sum of all elements.
