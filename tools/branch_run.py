@@ -25,24 +25,34 @@ import sys
 from widen_keypoint_heads import read, write
 
 
-def main(checkpoint, run_log, new_dir, settings):
+def branch(checkpoint, run_log, new_dir, edit):
+    """NEW_DIR from `checkpoint` and its run's log, `edit(tensors, metadata,
+    config)` applied first; returns the checkpoint's step."""
     tensors, metadata = read(checkpoint)
     config = json.loads(metadata["rope_config"])
-    for setting in settings:
-        key, sep, value = setting.partition("=")
-        if not sep or key not in config:
-            sys.exit(f"{setting}: not KEY=VALUE with KEY one of {sorted(config)}")
-        try:
-            config[key] = json.loads(value)
-        except ValueError as e:
-            sys.exit(f"{setting}: the value is not JSON: {e}")
+    edit(tensors, metadata, config)
     metadata["rope_config"] = json.dumps(config, separators=(",", ":"))
     os.makedirs(new_dir, exist_ok=True)
     write(os.path.join(new_dir, "checkpoint.safetensors"), tensors, metadata)
     shutil.copyfile(run_log, os.path.join(new_dir, "train_log.jsonl"))
     with open(os.path.join(new_dir, "config.json"), "w") as f:
         json.dump(config, f, indent=1)
-    print(f"{new_dir}: step {metadata.get('step')} of {checkpoint}, config {config['name']} with {settings}")
+    return metadata.get("step")
+
+
+def main(checkpoint, run_log, new_dir, settings):
+    def change(tensors, metadata, config):
+        for setting in settings:
+            key, sep, value = setting.partition("=")
+            if not sep or key not in config:
+                sys.exit(f"{setting}: not KEY=VALUE with KEY one of {sorted(config)}")
+            try:
+                config[key] = json.loads(value)
+            except ValueError as e:
+                sys.exit(f"{setting}: the value is not JSON: {e}")
+
+    step = branch(checkpoint, run_log, new_dir, change)
+    print(f"{new_dir}: step {step} of {checkpoint}, with {settings}")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 //! Checkpoints: the model's tensors, Adam's moments (`optimizer.<name>.exp_avg`,
 //! `.exp_avg_sq`) and, in the metadata, the config, the step and Adam's
-//! update counts; written atomically by `nn::save`.
+//! update count of each parameter by name (older checkpoints list them in the
+//! model's parameter order); written atomically by `nn::save`.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -18,6 +19,34 @@ pub const CHECKPOINT_FILE: &str = "checkpoint.safetensors";
 
 const STEP_KEY: &str = "step";
 const ADAM_STEPS_KEY: &str = "adam_steps";
+
+/// Adam's update counts as a checkpoint stores them. By name, a checkpoint
+/// can be edited by tools that add parameters (each new one starting at 0)
+/// without knowing the order in which the model visits its parameters.
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(untagged)]
+enum AdamSteps {
+    ByName(BTreeMap<String, u32>),
+    InParameterOrder(Vec<u32>),
+}
+
+impl AdamSteps {
+    /// The counts in the order of `names` (the model's parameters).
+    fn in_order(self, names: &[String]) -> std::result::Result<Vec<u32>, String> {
+        match self {
+            AdamSteps::InParameterOrder(steps) => Ok(steps),
+            AdamSteps::ByName(by_name) => names
+                .iter()
+                .map(|n| {
+                    by_name
+                        .get(n)
+                        .copied()
+                        .ok_or_else(|| format!("no Adam step count for {n}"))
+                })
+                .collect(),
+        }
+    }
+}
 
 /// A model with its optimiser state, visited as one module.
 struct Checkpoint<'a> {
@@ -58,10 +87,11 @@ pub fn save_checkpoint(
     let mut metadata = metadata.clone();
     metadata.insert(CONFIG_KEY.into(), model.config.to_json());
     metadata.insert(STEP_KEY.into(), step.to_string());
-    let steps: Vec<u32> = adam.state().iter().map(|s| s.2).collect();
+    let names = model.parameters().into_iter().map(|(n, _)| n);
+    let steps = AdamSteps::ByName(names.zip(adam.state()).map(|(n, s)| (n, s.2)).collect());
     metadata.insert(
         ADAM_STEPS_KEY.into(),
-        serde_json::to_string(&steps).expect("numbers serialise"),
+        serde_json::to_string(&steps).expect("names and numbers serialise"),
     );
     nn::save(path, &Checkpoint::new(model, adam), &metadata)
 }
@@ -87,10 +117,11 @@ pub fn load_checkpoint(
     let step: usize = get(STEP_KEY)?
         .parse()
         .map_err(|e| bad(format!("bad step: {e}")))?;
-    let steps: Vec<u32> = serde_json::from_str(get(ADAM_STEPS_KEY)?)
+    let steps: AdamSteps = serde_json::from_str(get(ADAM_STEPS_KEY)?)
         .map_err(|e| bad(format!("bad Adam step counts: {e}")))?;
     let model = Rope::new(gpu, &config, 0)?;
-    let params: Vec<_> = model.parameters().into_iter().map(|(_, v)| v).collect();
+    let (names, params): (Vec<_>, Vec<_>) = model.parameters().into_iter().unzip();
+    let steps = steps.in_order(&names).map_err(bad)?;
     adam.init_state(&params)?;
     state.apply(&Checkpoint::new(&model, adam))?;
     adam.set_steps(&steps)?;
@@ -106,4 +137,25 @@ pub fn export_weights(gpu: &Gpu, checkpoint: &Path, out: &Path) -> Result<usize>
     metadata.insert("steps".into(), step.to_string());
     model.save(out, &metadata)?;
     Ok(step)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::AdamSteps;
+
+    fn parse(json: &str) -> AdamSteps {
+        serde_json::from_str(json).unwrap()
+    }
+
+    #[test]
+    fn adam_steps_by_name_follow_the_parameter_order_and_old_lists_load() {
+        let names = ["b".to_string(), "a".to_string()];
+        assert_eq!(
+            parse(r#"{"a": 7, "b": 3}"#).in_order(&names),
+            Ok(vec![3, 7])
+        );
+        assert_eq!(parse("[5, 6]").in_order(&names), Ok(vec![5, 6]));
+        let err = parse(r#"{"a": 7}"#).in_order(&names).unwrap_err();
+        assert!(err.contains("no Adam step count for b"), "{err}");
+    }
 }
