@@ -423,9 +423,11 @@ fn shipped_weights_are_cpu_models_of_their_built_in_objects() {
             continue;
         }
         let estimator = Estimator::load(&gpu, &path).unwrap();
-        // the whole config, not its name: `train --config cpu --init-weights`
-        // and the documented accuracy both need the architecture itself
-        assert_eq!(estimator.model.config, RopeConfig::cpu(), "{name}");
+        // the architecture, not the name: `train --config cpu --init-weights`
+        // and the documented accuracy both need it; the input scale and the
+        // sampling sizes are the run's (the elbow's last run was at 0.75)
+        let cpu = RopeConfig::cpu();
+        assert_eq!(estimator.model.config.with_settings_of(&cpu), cpu, "{name}");
         let built = builtin(name).unwrap();
         let count = estimator.model.config.keypoints.landmarks;
         let expected = ObjectModel::from_mesh(1, &built.mesh, &built.info, count).unwrap();
