@@ -391,6 +391,21 @@ fn bad_input_is_a_clear_error() {
         &[],
         &["foreign.safetensors", "not a rope-gpu weights file"],
     );
+    // ... nor a config to train as
+    fails_naming(
+        &[
+            "train",
+            "--data",
+            s(&f.data),
+            "--obj",
+            "1",
+            "--config",
+            s(&foreign),
+            "--out",
+            s(&out),
+        ],
+        &["foreign.safetensors", "not a rope-gpu weights file"],
+    );
 
     // The tiny model's tensors under another config's name.
     let parsed = safetensors::SafeTensors::deserialize(&bytes).unwrap();

@@ -428,6 +428,9 @@ fn shipped_weights_are_cpu_models_of_their_built_in_objects() {
         // sampling sizes are the run's (the elbow's last run was at 0.75)
         let cpu = RopeConfig::cpu();
         assert_eq!(estimator.model.config.with_settings_of(&cpu), cpu, "{name}");
+        // `train --config <the file>` trains on as it was trained
+        let stored = RopeConfig::named_or_file(path.to_str().unwrap()).unwrap();
+        assert_eq!(stored, estimator.model.config, "{name}");
         let built = builtin(name).unwrap();
         let count = estimator.model.config.keypoints.landmarks;
         let expected = ObjectModel::from_mesh(1, &built.mesh, &built.info, count).unwrap();

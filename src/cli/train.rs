@@ -17,7 +17,8 @@ pub struct TrainArgs {
     #[arg(long)]
     pub obj: u32,
     /// Network size: faithful (the paper's HRNet-W32), cpu (trains on lavapipe),
-    /// tiny (tests), or a JSON config file.
+    /// tiny (tests), a JSON config file, or a .safetensors weights file (the
+    /// config it was trained with: its input scale too).
     #[arg(long, default_value = "cpu")]
     pub config: String,
     /// full (three heads + OBA), mv1 (head 1 only, OBA), mv2 (head 1 only, no OBA).

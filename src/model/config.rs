@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::model::hrnet::{HrnetConfig, StageConfig};
+use crate::model::rope::CONFIG_KEY;
 
 /// Which of the paper's models: the full ROPE or one of its ablations.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -197,12 +198,35 @@ impl RopeConfig {
         c
     }
 
-    /// A named config or a JSON file.
+    /// The config stored in the metadata of the weights or checkpoint file `path`.
+    pub fn from_metadata(
+        path: &std::path::Path,
+        metadata: &std::collections::BTreeMap<String, String>,
+    ) -> crate::error::Result<Self> {
+        let bad = |msg: String| crate::Error::File {
+            path: path.into(),
+            msg,
+        };
+        let json = metadata.get(CONFIG_KEY).ok_or_else(|| {
+            bad(format!(
+                "no '{CONFIG_KEY}' in the metadata: not a rope-gpu weights file"
+            ))
+        })?;
+        Self::from_json(json).map_err(bad)
+    }
+
+    /// A named config, a JSON file, or the config stored in a weights or
+    /// checkpoint file (`.safetensors`): the run's settings a file was
+    /// trained with, its input scale among them.
     pub fn named_or_file(name: &str) -> crate::error::Result<Self> {
         match name {
             "faithful" => Ok(Self::faithful()),
             "cpu" => Ok(Self::cpu()),
             "tiny" => Ok(Self::tiny()),
+            path if path.ends_with(".safetensors") => {
+                let path = std::path::Path::new(path);
+                Self::from_metadata(path, &crate::nn::load(path)?.metadata)
+            }
             path => {
                 let path = std::path::Path::new(path);
                 let text = std::fs::read_to_string(path).map_err(|e| crate::Error::File {

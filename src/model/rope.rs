@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::autograd::Var;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::geometry::anchors::AnchorGenerator;
 use crate::gpu::Gpu;
 use crate::model::config::{RopeConfig, Variant};
@@ -97,19 +97,7 @@ impl Rope {
     /// weights; also returns the file's metadata.
     pub fn load(gpu: &Gpu, path: &Path) -> Result<(Self, BTreeMap<String, String>)> {
         let state = nn::load(path)?;
-        let config = state
-            .metadata
-            .get(CONFIG_KEY)
-            .ok_or_else(|| Error::File {
-                path: path.into(),
-                msg: format!("no '{CONFIG_KEY}' in the metadata: not a rope-gpu weights file"),
-            })
-            .and_then(|json| {
-                RopeConfig::from_json(json).map_err(|msg| Error::File {
-                    path: path.into(),
-                    msg,
-                })
-            })?;
+        let config = RopeConfig::from_metadata(path, &state.metadata)?;
         let model = Rope::new(gpu, &config, 0)?;
         state.apply(&model)?;
         Ok((model, state.metadata))
