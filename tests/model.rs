@@ -423,16 +423,21 @@ fn shipped_weights_are_cpu_models_of_their_built_in_objects() {
             continue;
         }
         let estimator = Estimator::load(&gpu, &path).unwrap();
-        // the architecture, not the name: `train --config cpu --init-weights`
-        // and the documented accuracy both need it; the input scale and the
-        // sampling sizes are the run's (the elbow's last run was at 0.75)
+        // the whole config but the input scale, not its name: `train --config
+        // cpu --init-weights` and the documented accuracy both need it; the
+        // elbow's last run was at input scale 0.75
+        let config = &estimator.model.config;
         let cpu = RopeConfig::cpu();
-        assert_eq!(estimator.model.config.with_settings_of(&cpu), cpu, "{name}");
+        let rescaled_cpu = RopeConfig {
+            input_scale: config.input_scale,
+            ..cpu
+        };
+        assert_eq!(*config, rescaled_cpu, "{name}");
         // `train --config <the file>` trains on as it was trained
         let stored = RopeConfig::named_or_file(path.to_str().unwrap()).unwrap();
-        assert_eq!(stored, estimator.model.config, "{name}");
+        assert_eq!(stored, *config, "{name}");
         let built = builtin(name).unwrap();
-        let count = estimator.model.config.keypoints.landmarks;
+        let count = config.keypoints.landmarks;
         let expected = ObjectModel::from_mesh(1, &built.mesh, &built.info, count).unwrap();
         let object = estimator.object();
         assert_eq!(

@@ -51,7 +51,8 @@ impl AdamSteps {
 /// A model with its optimiser state, visited as one module.
 struct Checkpoint<'a> {
     model: &'a Rope,
-    moments: Vec<(String, &'a Tensor, &'a Tensor)>,
+    /// Each parameter's name, moments and update count.
+    moments: Vec<(String, &'a Tensor, &'a Tensor, u32)>,
 }
 
 impl<'a> Checkpoint<'a> {
@@ -59,16 +60,25 @@ impl<'a> Checkpoint<'a> {
         let names = model.parameters().into_iter().map(|(n, _)| n);
         let moments = names
             .zip(adam.state())
-            .map(|(name, (m, v, _))| (name, m, v))
+            .map(|(name, (m, v, steps))| (name, m, v, steps))
             .collect();
         Checkpoint { model, moments }
+    }
+
+    fn steps_by_name(&self) -> AdamSteps {
+        AdamSteps::ByName(
+            self.moments
+                .iter()
+                .map(|(n, _, _, s)| (n.clone(), *s))
+                .collect(),
+        )
     }
 }
 
 impl Module for Checkpoint<'_> {
     fn visit<'a>(&'a self, prefix: &str, f: &mut dyn FnMut(String, Entry<'a>)) {
         self.model.visit(prefix, f);
-        for (name, m, v) in &self.moments {
+        for (name, m, v, _) in &self.moments {
             let at = join(prefix, &format!("optimizer.{name}"));
             f(join(&at, "exp_avg"), Entry::Buffer(m));
             f(join(&at, "exp_avg_sq"), Entry::Buffer(v));
@@ -87,13 +97,12 @@ pub fn save_checkpoint(
     let mut metadata = metadata.clone();
     metadata.insert(CONFIG_KEY.into(), model.config.to_json());
     metadata.insert(STEP_KEY.into(), step.to_string());
-    let names = model.parameters().into_iter().map(|(n, _)| n);
-    let steps = AdamSteps::ByName(names.zip(adam.state()).map(|(n, s)| (n, s.2)).collect());
+    let checkpoint = Checkpoint::new(model, adam);
     metadata.insert(
         ADAM_STEPS_KEY.into(),
-        serde_json::to_string(&steps).expect("names and numbers serialise"),
+        serde_json::to_string(&checkpoint.steps_by_name()).expect("names and numbers serialise"),
     );
-    nn::save(path, &Checkpoint::new(model, adam), &metadata)
+    nn::save(path, &checkpoint, &metadata)
 }
 
 /// The model and Adam state of a checkpoint, the step it was taken after, and its metadata.
@@ -113,7 +122,7 @@ pub fn load_checkpoint(
             .get(key)
             .ok_or_else(|| bad(format!("not a checkpoint: no '{key}' in the metadata")))
     };
-    let config = RopeConfig::from_json(get(CONFIG_KEY)?).map_err(bad)?;
+    let config = RopeConfig::from_metadata(path, &state.metadata)?;
     let step: usize = get(STEP_KEY)?
         .parse()
         .map_err(|e| bad(format!("bad step: {e}")))?;
