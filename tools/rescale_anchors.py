@@ -18,10 +18,20 @@ The RPN predicts deltas relative to its anchors (box coder weights 1, 1, 1,
 anchor kx times wider (and ky times taller), dx / kx and dw - ln(kx) give
 the same box, so the bbox_pred convolution's dx rows (weights and bias) are
 divided by kx and its dw bias lowered by ln(kx), per anchor, with kx and ky
-those of the rounded cell anchors as rope-gpu makes them. A checkpoint's
-Adam moments of those rows are rescaled with them (exp_avg / k, exp_avg_sq
-/ k^2). The config's `rpn.anchor_sizes` becomes [SIZE]; every other tensor
-is copied byte for byte.
+those of the rounded cell anchors as rope-gpu makes them. The config's
+`rpn.anchor_sizes` becomes [SIZE]; every other tensor is copied byte for
+byte.
+
+A checkpoint's Adam moments of the dx rows are divided too, exp_avg by k
+and exp_avg_sq by k^2: the RPN's loss is smooth-L1 of the delta minus its
+target, both now divided by k, so in the loss's quadratic part (|error| <
+1/9) the gradient of those rows is divided by k (in the linear part it is
+unchanged: no rescaling is exact for both). The dw rows' error is the same
+as before, and so are their moments.
+
+Measured (weights/README.md, session 22): with 80 px anchors at input scale
+0.75 the RPN's box loss fell to 0.03-0.04, but the box head's still rose at
+the full rate, so the 0.75 detector's failure is not the anchors'.
 """
 import json
 import math
@@ -37,12 +47,22 @@ def cell_anchor_sides(size, ratios):
     """(width, height) of each cell anchor, ratio-major, rounded half to even
     like anchors.rs and torch.round."""
     sides = []
+    size = f32(size)
     for ratio in ratios:
-        h_ratio = f32(math.sqrt(ratio))
+        h_ratio = f32(math.sqrt(f32(ratio)))
         w_ratio = f32(1.0 / h_ratio)
         w, h = f32(w_ratio * size), f32(h_ratio * size)
         sides.append((2 * round(f32(w / 2)), 2 * round(f32(h / 2))))
     return sides
+
+
+def scale_centre_rows(values, per_channel, factors, power):
+    """Divides the dx and dy channels' values (each channel `per_channel`
+    long) by their factor to the `power`."""
+    for channel, k in enumerate(factors):
+        if channel % 4 < 2:  # dx, dy: relative to the anchor's side
+            for i in range(channel * per_channel, (channel + 1) * per_channel):
+                values[i] /= k**power
 
 
 def f32(x):
@@ -61,18 +81,13 @@ def main(source, size, target):
     factors = [n[axis] / o[axis] for o, n in zip(old, new) for axis in (0, 1, 0, 1)]
 
     shape, weight = tensors[f"{BBOX}.weight"]
-    per_row = len(weight) // shape[0]
-    for name, power in [("", 1), (".exp_avg", 1), (".exp_avg_sq", 2)]:
-        for part in ("weight", "bias"):
-            key = f"optimizer.{BBOX}.{part}{name}" if name else f"{BBOX}.{part}"
-            if key not in tensors:
-                continue
-            values = tensors[key][1]
-            rows = per_row if part == "weight" else 1
-            for channel, k in enumerate(factors):
-                if channel % 4 < 2:  # dx, dy: relative to the anchor's side
-                    for i in range(channel * rows, (channel + 1) * rows):
-                        values[i] /= k**power
+    rows = {"weight": len(weight) // shape[0], "bias": 1}
+    for prefix, suffix, power in [("", "", 1), ("optimizer.", ".exp_avg", 1),
+                                  ("optimizer.", ".exp_avg_sq", 2)]:
+        for part, per_channel in rows.items():
+            key = f"{prefix}{BBOX}.{part}{suffix}"
+            if key in tensors:  # a weights file has no moments
+                scale_centre_rows(tensors[key][1], per_channel, factors, power)
     bias = tensors[f"{BBOX}.bias"][1]
     for channel, k in enumerate(factors):
         if channel % 4 >= 2:  # dw, dh: log-ratios to the anchor's side
@@ -90,5 +105,7 @@ if __name__ == "__main__":
     try:
         size = float(sys.argv[2])
     except ValueError:
-        sys.exit(f"{sys.argv[2]}: not an anchor size in pixels")
+        size = math.nan
+    if not size > 0 or math.isinf(size):
+        sys.exit(f"{sys.argv[2]}: not an anchor size in pixels (a number > 0)")
     main(sys.argv[1], size, sys.argv[3])
