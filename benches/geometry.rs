@@ -1,5 +1,6 @@
 //! Geometry and evaluation speed: RANSAC PnP on ROPE's 11 landmarks (target < 0.5 ms per
-//! pose) and ADD-S on a 5,000-vertex model (target < 5 ms per pose, one core).
+//! pose), the spread-weighted refinement after it, and ADD-S on a 5,000-vertex model
+//! (target < 5 ms per pose, one core).
 
 use std::hint::black_box;
 
@@ -7,7 +8,9 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rope_gpu::eval::{add, add_s, ModelPoints};
-use rope_gpu::geometry::{solve_pnp, Intrinsics, Pose, RansacParams, Vector2, Vector3};
+use rope_gpu::geometry::{
+    refine_lm_weighted, solve_pnp, Intrinsics, Pose, RansacParams, Vector2, Vector3, Weighting,
+};
 
 /// A LINEMOD-like view: points in a 200 mm box at 800 mm, 1 px noise, `outliers` moved 50 px.
 fn landmarks(rng: &mut ChaCha8Rng, outliers: usize) -> (Vec<Vector3<f64>>, Vec<Vector2<f64>>) {
@@ -64,6 +67,33 @@ fn pnp(c: &mut Criterion) {
             })
         });
     }
+    // `--pose uncertainty` after its RANSAC: the outliers' maps say they are broad.
+    let covariances: Vec<[f64; 3]> = (0..11)
+        .map(|i| {
+            if i < 3 {
+                [400.0, 0.0, 400.0]
+            } else {
+                [2.0, 0.5, 3.0]
+            }
+        })
+        .collect();
+    let weighting = Weighting::from_covariances(&covariances, 1.0, 1.0).unwrap();
+    let scenes: Vec<_> = (0..64)
+        .filter_map(|_| {
+            let (model, pixels) = landmarks(&mut rng, 3);
+            let start = solve_pnp(&model, &pixels, &camera, &epnp_samples).ok()?;
+            Some((model, pixels, start.pose))
+        })
+        .collect();
+    let mut next = scenes.iter().cycle();
+    c.bench_function("weighted_lm_11_points_3_broad_outliers", |b| {
+        b.iter(|| {
+            let (model, pixels, start) = next.next().unwrap();
+            black_box(refine_lm_weighted(
+                model, pixels, &weighting, &camera, start,
+            ))
+        })
+    });
 }
 
 fn metrics(c: &mut Criterion) {

@@ -1,7 +1,8 @@
 //! Soft-argmax of logit maps (expected cell centre under the channel softmax,
 //! in cell units) against an f64 reference, and its gradient (the reference
-//! checked by finite differences). Tolerance 1e-5 relative to the largest
-//! coordinate / gradient element.
+//! checked by finite differences), and the spread about it (inference only, no
+//! gradient). Tolerance 1e-5 relative to the largest coordinate / gradient /
+//! covariance element.
 
 use crate::common::*;
 use crate::softmax::{logits, softmax_ref, softmax_vjp, FD_MAX, SHAPES};
@@ -63,6 +64,60 @@ fn soft_argmax_and_gradient_match_reference() {
     }
 }
 
+/// Per map (xx, xy, yy): the covariance of the cell centre under the softmax.
+fn spread_ref(x: &[f64], h: usize, w: usize) -> Vec<f64> {
+    let means = soft_argmax_ref(x, h, w);
+    softmax_ref(x, h * w)
+        .chunks(h * w)
+        .zip(means.chunks(2))
+        .flat_map(|(p, m)| {
+            let moment = |a: usize, b: usize| {
+                p.iter()
+                    .enumerate()
+                    .map(|(i, p)| {
+                        let c = centre(i, w);
+                        p * (c[a] - m[a]) * (c[b] - m[b])
+                    })
+                    .sum::<f64>()
+            };
+            [moment(0, 0), moment(0, 1), moment(1, 1)]
+        })
+        .collect()
+}
+
+#[test]
+fn soft_argmax_spread_matches_reference() {
+    let gpu = gpu();
+    let mut r = rng(45);
+    for (n, c, h, w) in SHAPES {
+        let x = logits(&mut r, n * c * h * w);
+        let logits = upload(&gpu, &x, &[n, c, h, w]);
+        let coords = soft_argmax::soft_argmax(&logits).unwrap();
+        let spread = soft_argmax::soft_argmax_spread(&logits, &coords).unwrap();
+        assert_eq!(spread.shape(), [n, c, 3]);
+        let what = format!("soft_argmax_spread {n}x{c}x{h}x{w}");
+        assert_close(&what, &download(&spread), &spread_ref(&x, h, w), 1e-5);
+    }
+}
+
+#[test]
+fn spread_of_a_peak_is_zero_and_of_a_flat_map_that_of_the_uniform_grid() {
+    let gpu = gpu();
+    let (h, w) = (7, 9);
+    let mut x = vec![-100.0; 2 * h * w];
+    x[3 * w + 5] = 100.0;
+    for v in &mut x[h * w..] {
+        *v = 0.25;
+    }
+    let logits = upload(&gpu, &x, &[1, 2, h, w]);
+    let spread =
+        soft_argmax::soft_argmax_spread(&logits, &soft_argmax::soft_argmax(&logits).unwrap())
+            .unwrap();
+    // a discrete uniform over n cells has variance (n^2 - 1) / 12
+    let want = [0.0, 0.0, 0.0, 80.0 / 12.0, 0.0, 48.0 / 12.0];
+    assert_close("spread", &download(&spread), &want, 1e-6);
+}
+
 #[test]
 fn soft_argmax_of_a_peak_is_its_cell_centre() {
     let gpu = gpu();
@@ -95,6 +150,13 @@ fn soft_argmax_rejects_bad_shapes() {
         .to_string();
     assert!(
         e.contains("soft_argmax_backward") && e.contains("[1, 3, 2]"),
+        "{e}"
+    );
+    let e = soft_argmax::soft_argmax_spread(&x, &wrong)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("soft_argmax_spread") && e.contains("[1, 3, 2]"),
         "{e}"
     );
 }

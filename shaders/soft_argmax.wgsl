@@ -16,6 +16,8 @@ struct Params {
 @group(0) @binding(4) var<storage, read_write> dlogits: array<f32>;
 @group(0) @binding(1) var<storage, read> logits4: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> dlogits4: array<vec4<f32>>;
+// soft_argmax_spread: the covariance of each map about its saved coordinates
+@group(0) @binding(3) var<storage, read_write> spread: array<f32>;
 
 fn logit(i: u32) -> f32 {
     return logits[i];
@@ -80,6 +82,32 @@ fn soft_argmax_backward(@builtin(local_invocation_index) lane: u32, @builtin(wor
         for (var i = lane; i < size; i += LANES) {
             dlogits[base + i] = prob(s, base + i) * dot(g, centre(i) - mean);
         }
+    }
+}
+
+// The covariance (xx, xy, yy) of the cell centre under the softmax, about
+// the map's soft-argmax in `coords`: how far the test-time landmark can be
+// trusted. Centred on the mean (a second pass) rather than E[c^2] - E[c]^2,
+// which loses the small variances of sharp maps to f32 cancellation.
+@compute @workgroup_size(LANES)
+fn soft_argmax_spread(@builtin(local_invocation_index) lane: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let map = map_id(wg, groups, p.maps);
+    let size = p.h * p.w;
+    let base = map.index * size;
+    let s = map_softmax(lane, base, size);
+    let mean = vec2<f32>(coords[2u * map.index], coords[2u * map.index + 1u]);
+    var acc = vec3<f32>(0.0);
+    for (var i = lane; i < size; i += LANES) {
+        let d = centre(i) - mean;
+        acc += prob(s, base + i) * vec3<f32>(d.x * d.x, d.x * d.y, d.y * d.y);
+    }
+    let xx = workgroup_sum(lane, acc.x);
+    let xy = workgroup_sum(lane, acc.y);
+    let yy = workgroup_sum(lane, acc.z);
+    if map.owner && lane == 0u {
+        spread[3u * map.index] = xx;
+        spread[3u * map.index + 1u] = xy;
+        spread[3u * map.index + 2u] = yy;
     }
 }
 

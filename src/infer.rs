@@ -1,5 +1,7 @@
 //! The test-time pipeline (ROPE-SPEC section 3): image -> top detection and
-//! its landmarks (`Rope::detect`) -> landmark filtering -> RANSAC PnP -> pose.
+//! its landmarks (`Rope::detect`) -> landmark filtering -> RANSAC PnP -> pose;
+//! or, as `PoseMethod::Uncertainty`, every head-1 landmark weighted by the
+//! spread of its heatmap.
 //!
 //! The network part needs a GPU; the rest (`PoseSolver`) is plain CPU code,
 //! so it is tested on synthetic landmarks without a model.
@@ -13,7 +15,8 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::geometry::{
-    solve_pnp, Intrinsics, LandmarkFilter, PnpError, PnpSolution, Pose, RansacParams,
+    refine_lm_weighted, solve_pnp, Intrinsics, LandmarkFilter, PnpError, PnpSolution, Pose,
+    RansacParams, Weighting,
 };
 use crate::gpu::Gpu;
 use crate::model::{Detection, ObjectModel, Rope};
@@ -21,6 +24,30 @@ use crate::model::{Detection, ObjectModel, Rope};
 /// Images per `Rope::detect` call: batching amortises the dispatch and
 /// readback overhead, while a small chunk bounds the activations held at once.
 pub const CHUNK: usize = 4;
+
+/// How the landmarks become a pose.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum PoseMethod {
+    /// ROPE-SPEC section 3: the head-1 landmarks where heads 1 and 2 agree
+    /// within 1 px (at least 4), RANSAC PnP.
+    #[default]
+    Spec,
+    /// Every head-1 landmark: RANSAC PnP to start, then Levenberg-Marquardt on
+    /// the reprojection errors weighted by the inverse of each landmark's
+    /// spread (its heatmap's covariance), under Huber's loss. Not the paper's:
+    /// it trusts a landmark as far as its own map does, where the spec's
+    /// filter needs two heads to agree within 1 px.
+    Uncertainty,
+}
+
+/// Variance added to each landmark's spread, px²: no landmark is trusted
+/// beyond about a pixel, and a collapsed map cannot outweigh the rest.
+pub const SPREAD_FLOOR_PX2: f64 = 1.0;
+
+/// Huber threshold of the weighted error, in standard deviations of the
+/// landmark's own spread: beyond it a landmark pulls with a bounded force.
+pub const HUBER_SIGMAS: f64 = 1.0;
 
 /// What came out for one image.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -81,6 +108,10 @@ pub struct PoseEstimate {
     /// Per test-time head (1 and 2, or head 1 alone), the landmarks in
     /// original image pixels; empty when nothing was detected.
     pub landmarks: Vec<Vec<[f64; 2]>>,
+    /// Per head and landmark, the covariance `[xx, xy, yy]` (px²) of its heatmap.
+    pub spreads: Vec<Vec<[f64; 3]>>,
+    /// How the pose was found.
+    pub method: PoseMethod,
     /// Indices of the landmarks that went to PnP (ascending).
     pub kept: Vec<usize>,
     pub pose: Option<EstimatedPose>,
@@ -100,15 +131,17 @@ impl PoseEstimate {
 #[derive(Clone, Debug, PartialEq)]
 pub struct PoseSolver {
     pub object: ObjectModel,
+    pub method: PoseMethod,
     pub filter: LandmarkFilter,
     pub ransac: RansacParams,
 }
 
 impl PoseSolver {
-    /// The spec's settings: 1 px / 4 landmarks filter, OpenCV's RANSAC defaults.
+    /// The spec's settings: its pose method, 1 px / 4 landmarks filter, OpenCV's RANSAC defaults.
     pub fn new(object: ObjectModel) -> Self {
         Self {
             object,
+            method: PoseMethod::Spec,
             filter: LandmarkFilter::default(),
             ransac: RansacParams::default(),
         }
@@ -122,6 +155,93 @@ impl PoseSolver {
             [only] => (0..only.len()).collect(),
             [head1, head2, ..] => self.filter.select(&vectors(head1), &vectors(head2)),
         }
+    }
+
+    /// The landmarks `method` gives to PnP, from a detection's `landmarks`
+    /// and `spreads` (per head, as in [`Detection`]): the spec's filter, or
+    /// every head-1 landmark whose position and spread are finite.
+    pub fn landmarks_used(
+        &self,
+        method: PoseMethod,
+        landmarks: &[Vec<[f64; 2]>],
+        spreads: &[Vec<[f64; 3]>],
+    ) -> Vec<usize> {
+        match method {
+            PoseMethod::Spec => self.keep(landmarks),
+            PoseMethod::Uncertainty => {
+                let (head1, spread1) = (first(landmarks), first(spreads));
+                (0..head1.len().min(spread1.len()))
+                    .filter(|&i| head1[i].iter().chain(&spread1[i]).all(|v| v.is_finite()))
+                    .collect()
+            }
+        }
+    }
+
+    /// The pose `method` finds from the head-1 landmarks `kept`.
+    pub fn pose_from(
+        &self,
+        method: PoseMethod,
+        landmarks: &[Vec<[f64; 2]>],
+        spreads: &[Vec<[f64; 3]>],
+        kept: &[usize],
+        camera: &Intrinsics,
+    ) -> std::result::Result<PnpSolution, PnpError> {
+        match method {
+            PoseMethod::Spec => self.pnp(first(landmarks), kept, camera),
+            PoseMethod::Uncertainty => self.weighted_pnp(landmarks, first(spreads), kept, camera),
+        }
+    }
+
+    /// RANSAC PnP on the head-1 landmarks `indices` (the spec's pose where
+    /// that finds none), then LM on all of them weighted by their `spreads`;
+    /// inliers are those within RANSAC's threshold of the pose.
+    fn weighted_pnp(
+        &self,
+        landmarks: &[Vec<[f64; 2]>],
+        spreads: &[[f64; 3]],
+        indices: &[usize],
+        camera: &Intrinsics,
+    ) -> std::result::Result<PnpSolution, PnpError> {
+        let pixels = first(landmarks);
+        let start = self.pnp(pixels, indices, camera).or_else(|e| {
+            self.pnp(pixels, &self.keep(landmarks), camera)
+                .map_err(|_| e)
+        })?;
+        let covariances: Vec<[f64; 3]> = indices.iter().map(|&i| spreads[i]).collect();
+        let Some(weighting) =
+            Weighting::from_covariances(&covariances, SPREAD_FLOOR_PX2, HUBER_SIGMAS)
+        else {
+            return Ok(start);
+        };
+        let model: Vec<Vector3<f64>> = indices
+            .iter()
+            .map(|&i| self.object.landmarks_3d[i].into())
+            .collect();
+        let image: Vec<Vector2<f64>> = indices.iter().map(|&i| pixels[i].into()).collect();
+        // Every step keeps the points in front of the camera, as `start` has them.
+        let pose = refine_lm_weighted(&model, &image, &weighting, camera, &start.pose);
+        let errors: Vec<(usize, f64)> = indices
+            .iter()
+            .zip(model.iter().zip(&image))
+            .filter_map(|(&i, (m, px))| Some((i, (camera.project(&pose, m)? - px).norm())))
+            .collect();
+        let inliers: Vec<(usize, f64)> = errors
+            .iter()
+            .copied()
+            .filter(|&(_, e)| e <= self.ransac.reprojection_threshold_px)
+            .collect();
+        let counted = if inliers.is_empty() {
+            &errors
+        } else {
+            &inliers
+        };
+        let rmse_px =
+            (counted.iter().map(|(_, e)| e * e).sum::<f64>() / counted.len().max(1) as f64).sqrt();
+        Ok(PnpSolution {
+            pose,
+            inliers: inliers.into_iter().map(|(i, _)| i).collect(),
+            rmse_px,
+        })
     }
 
     /// RANSAC PnP on the landmarks `indices` of `pixels` (one head's
@@ -164,6 +284,8 @@ impl PoseSolver {
             status: Status::NoDetection,
             detection: None,
             landmarks: Vec::new(),
+            spreads: Vec::new(),
+            method: self.method,
             kept: Vec::new(),
             pose: None,
             failure: None,
@@ -181,11 +303,12 @@ impl PoseSolver {
             score: detection.score,
         });
         estimate.landmarks = detection.landmarks.clone();
+        estimate.spreads = detection.spreads.clone();
+        let (landmarks, spreads) = (&detection.landmarks, &detection.spreads);
         let started = Instant::now();
-        estimate.kept = self.keep(&detection.landmarks);
+        estimate.kept = self.landmarks_used(self.method, landmarks, spreads);
         let filtered = Instant::now();
-        let head1 = detection.landmarks.first().map_or(&[][..], |h| &h[..]);
-        match self.pnp(head1, &estimate.kept, camera) {
+        match self.pose_from(self.method, landmarks, spreads, &estimate.kept, camera) {
             Ok(solution) => {
                 let (rotation, translation) = solution.pose.to_bop();
                 estimate.status = Status::Ok;
@@ -209,6 +332,11 @@ impl PoseSolver {
         estimate.timings_ms.total = network_ms + ms(started, done);
         estimate
     }
+}
+
+/// Head 1's entries, if any.
+fn first<T>(heads: &[Vec<T>]) -> &[T] {
+    heads.first().map_or(&[], |h| h)
 }
 
 fn vectors(points: &[[f64; 2]]) -> Vec<Vector2<f64>> {
@@ -315,10 +443,15 @@ mod tests {
             .collect()
     }
 
+    /// Landmarks whose maps spread 2 px (sd) each way.
     fn detection(heads: Vec<Vec<[f64; 2]>>) -> Detection {
         Detection {
             bbox: [100.0, 100.0, 300.0, 300.0],
             score: 0.9,
+            spreads: heads
+                .iter()
+                .map(|h| vec![[4.0, 0.5, 4.0]; h.len()])
+                .collect(),
             landmarks: heads,
         }
     }
@@ -392,6 +525,98 @@ mod tests {
         let short = projected(&solver.object, &camera)[..3].to_vec();
         let estimate = solver.solve(Some(&detection(vec![short])), &camera, 0.0);
         assert_eq!(estimate.status, Status::NoValidPose);
+    }
+
+    #[test]
+    fn uncertainty_uses_every_finite_landmark_and_reports_its_method() {
+        let mut solver = PoseSolver::new(object());
+        solver.method = PoseMethod::Uncertainty;
+        let camera = Intrinsics::linemod();
+        let p = projected(&solver.object, &camera);
+        let mut detection = detection(vec![p.clone(), p]);
+        let estimate = solver.solve(Some(&detection), &camera, 0.0);
+        assert_exact(&estimate);
+        assert_eq!(estimate.kept, (0..11).collect::<Vec<_>>());
+        assert_eq!(estimate.pose.as_ref().unwrap().inlier_count, 11);
+        assert_eq!(estimate.spreads, detection.spreads);
+        let json = serde_json::to_value(&estimate).unwrap();
+        assert_eq!(json["method"], "uncertainty");
+        // a landmark with no usable spread is left out, not trusted blindly
+        detection.spreads[0][4] = [f64::NAN; 3];
+        let estimate = solver.solve(Some(&detection), &camera, 0.0);
+        assert_exact(&estimate);
+        assert!(!estimate.kept.contains(&4) && estimate.kept.len() == 10);
+    }
+
+    #[test]
+    fn uncertainty_trusts_landmarks_as_far_as_their_spread_says() {
+        let mut solver = PoseSolver::new(object());
+        let camera = Intrinsics::linemod();
+        let truth_px = projected(&solver.object, &camera);
+        // Every landmark a few px off, by what its map's spread says; four of
+        // them far off and broad. Heads 1 and 2 agree nowhere within 1 px, so the
+        // spec's filter keeps 4 landmarks, among them broad ones.
+        let mut head1 = truth_px.clone();
+        let mut spreads = vec![[4.0, 0.0, 4.0]; 11];
+        for (i, p) in head1.iter_mut().enumerate() {
+            let t = i as f64;
+            let off = if i % 3 == 0 { 12.0 } else { 2.0 };
+            *p = [p[0] + off * (2.1 * t).cos(), p[1] + off * (1.3 * t).sin()];
+            if i % 3 == 0 {
+                spreads[i] = [144.0, 0.0, 144.0];
+            }
+        }
+        let head2: Vec<[f64; 2]> = head1.iter().map(|p| [p[0] + 1.5, p[1]]).collect();
+        let detection = Detection {
+            spreads: vec![spreads.clone(), spreads],
+            ..detection(vec![head1, head2])
+        };
+        let error = |solver: &PoseSolver| {
+            let pose = solver.solve(Some(&detection), &camera, 0.0).pose().unwrap();
+            pose.translation_error(&truth())
+        };
+        let spec = error(&solver);
+        solver.method = PoseMethod::Uncertainty;
+        let weighted = error(&solver);
+        assert!(
+            weighted < spec / 2.0,
+            "weighted {weighted} mm, spec {spec} mm"
+        );
+    }
+
+    #[test]
+    fn uncertainty_starts_from_the_spec_pose_where_ransac_finds_none() {
+        let mut solver = PoseSolver::new(object());
+        let camera = Intrinsics::linemod();
+        // Landmarks scattered with no pose behind them: no 5-point sample
+        // explains itself within 8 px, while the spec's 4 agreeing landmarks
+        // still give P3P's pose.
+        let head1: Vec<[f64; 2]> = (0..11)
+            .map(|i| {
+                let t = i as f64;
+                [
+                    320.0 + 90.0 * (7.3 * t).sin(),
+                    240.0 + 80.0 * (5.1 * t).cos(),
+                ]
+            })
+            .collect();
+        let offsets = [0.2, 4.0, 5.0, 0.5, 6.0, 0.9, 7.0, 8.0, 2.0, 9.0, 3.0];
+        let head2 = head1
+            .iter()
+            .zip(offsets)
+            .map(|(p, d)| [p[0] + d, p[1]])
+            .collect();
+        let detection = detection(vec![head1.clone(), head2]);
+        let all: Vec<usize> = (0..11).collect();
+        assert_eq!(
+            solver.pnp(&head1, &all, &camera).unwrap_err(),
+            PnpError::NoConsensus
+        );
+        let spec = solver.solve(Some(&detection), &camera, 0.0);
+        assert_eq!(spec.status, Status::Ok, "{:?}", spec.failure);
+        solver.method = PoseMethod::Uncertainty;
+        let weighted = solver.solve(Some(&detection), &camera, 0.0);
+        assert_eq!(weighted.status, Status::Ok, "{:?}", weighted.failure);
     }
 
     #[test]

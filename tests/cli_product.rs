@@ -177,6 +177,12 @@ fn infer_writes_json_and_an_overlay_per_image() {
             let heads = json["landmarks"].as_array().unwrap();
             assert_eq!(heads.len(), 2, "the full model's heads 1 and 2");
             assert!(heads.iter().all(|h| h.as_array().unwrap().len() == 11));
+            let spreads = json["spreads"].as_array().unwrap();
+            assert_eq!(spreads.len(), 2, "a spread per head and landmark");
+            for spread in spreads.iter().flat_map(|h| h.as_array().unwrap()) {
+                let [xx, _, yy] = [0, 1, 2].map(|k| spread[k].as_f64().unwrap());
+                assert!(xx >= 0.0 && yy >= 0.0, "{spread}");
+            }
             assert!(!json["kept"].as_array().unwrap().is_empty());
         }
         if status == "ok" {
@@ -188,6 +194,7 @@ fn infer_writes_json_and_an_overlay_per_image() {
         } else {
             assert!(json["pose"].is_null());
         }
+        assert_eq!(json["method"], "spec");
         let overlay = image::open(out.join(format!("{stem}_overlay.png"))).unwrap();
         let input = image::open(image).unwrap();
         assert_eq!(
@@ -238,7 +245,8 @@ fn eval_writes_the_report_and_one_bop_row_per_posed_image() {
         assert!(scores[metric].is_number(), "{metric}: {json}");
     }
     let sources = json["landmark_sources"].as_array().unwrap();
-    assert_eq!(sources.len(), 3, "head 1, head 2, filtered");
+    assert_eq!(sources.len(), 4, "head 1, head 2, filtered, weighted");
+    assert_eq!(json["pose_method"], "spec");
     for key in ["detected_percent", "valid_pose_percent"] {
         assert!(json[key].is_number());
     }
@@ -260,6 +268,19 @@ fn eval_writes_the_report_and_one_bop_row_per_posed_image() {
     assert_eq!(ids.len(), rows.len(), "one row per image");
     assert!(rope_gpu::eval::read_bop_csv(&out.join("results_bop.csv")).is_ok());
     assert_eq!(std::fs::read_dir(out.join("overlays")).unwrap().count(), 1);
+
+    // The other method's pose is the one evaluated, and its row is the summary's.
+    let out = f.out("eval-uncertainty");
+    let mut args = eval_args(&f.data, "1", &f.weights, &out);
+    args.extend(["--pose", "uncertainty"]);
+    succeeds(&args);
+    let weighted = read_json(&out.join("eval.json"));
+    assert_eq!(weighted["pose_method"], "uncertainty");
+    assert_eq!(
+        weighted["summary"]["objects"][0]["scores"]["add_or_add_s"],
+        sources[3]["add_or_add_s"]
+    );
+    assert_eq!(weighted["landmark_sources"], json["landmark_sources"]);
 }
 
 #[test]

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use rope_gpu::data::{builtin, synth};
-use rope_gpu::infer::Estimator;
+use rope_gpu::infer::{Estimator, PoseMethod};
 
 use super::eval::{evaluate, EvalJob};
 
@@ -29,6 +29,9 @@ pub struct DemoArgs {
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
+    /// How landmarks become the pose evaluated (the tables report both methods).
+    #[arg(long, value_enum, default_value_t = PoseMethod::Spec)]
+    pub pose: PoseMethod,
 }
 
 /// Fixed seeds: the demo renders the same images every time (and not the
@@ -74,7 +77,8 @@ pub fn run(args: DemoArgs) -> Result<(), Box<dyn std::error::Error>> {
         None => default_weights(&args.object)?,
     };
     let gpu = rope_gpu::Gpu::shared()?;
-    let estimator = Estimator::load(&gpu, &weights)?;
+    let mut estimator = Estimator::load(&gpu, &weights)?;
+    estimator.solver.method = args.pose;
     if let Some(mismatch) = estimator.object().diameter_mismatch(built.info.diameter) {
         let (file, name) = (weights.display(), &args.object);
         return Err(format!("{file}: the built-in {name}: {mismatch}").into());

@@ -17,7 +17,7 @@ use rope_gpu::eval::{
     ReportSummary,
 };
 use rope_gpu::geometry::{iou, Intrinsics, Pose};
-use rope_gpu::infer::{Estimator, PoseEstimate, Timings, CHUNK};
+use rope_gpu::infer::{Estimator, PoseEstimate, PoseMethod, Timings, CHUNK};
 use rope_gpu::model::Variant;
 use serde::Serialize;
 
@@ -54,6 +54,9 @@ pub struct EvalArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// How landmarks become the pose evaluated and written (the table reports both methods).
+    #[arg(long, value_enum, default_value_t = PoseMethod::Spec)]
+    pub pose: PoseMethod,
 }
 
 /// One evaluation to run with a loaded estimator.
@@ -82,6 +85,8 @@ pub struct EvalOutput {
     pub weights: PathBuf,
     pub config: String,
     pub variant: Variant,
+    /// How the evaluated poses were found.
+    pub pose_method: PoseMethod,
     pub images: usize,
     /// Images with a detection, percent.
     pub detected_percent: f64,
@@ -90,11 +95,12 @@ pub struct EvalOutput {
     pub detected_iou50_percent: f64,
     /// Images with a pose, percent.
     pub valid_pose_percent: f64,
-    /// Pose metrics of the pipeline's output (PnP on the filtered head-1
-    /// landmarks), landmark statistics of the filtered landmarks.
+    /// Pose metrics of the pipeline's output (`pose_method`), landmark
+    /// statistics of the head-1 landmarks it used.
     pub summary: ReportSummary,
     /// ADD(-S) and landmark statistics per head (PnP on all its landmarks)
-    /// and after filtering: the paper's heads-vs-combined comparison.
+    /// and per pose method (the spec's filtered landmarks: the paper's
+    /// heads-vs-combined comparison; every landmark weighted by its spread).
     pub landmark_sources: Vec<SourceScores>,
     /// Means per image; `wall_per_image` also counts image decoding.
     pub timings_ms: MeanTimings,
@@ -121,7 +127,8 @@ pub struct MeanTimings {
 
 pub fn run(args: EvalArgs) -> AnyResult<()> {
     let gpu = rope_gpu::Gpu::shared()?;
-    let estimator = Estimator::load(&gpu, &args.weights)?;
+    let mut estimator = Estimator::load(&gpu, &args.weights)?;
+    estimator.solver.method = args.pose;
     let job = EvalJob {
         data: &args.data,
         split: &args.split,
@@ -262,7 +269,7 @@ pub fn evaluate(estimator: &Estimator, job: &EvalJob) -> AnyResult<EvalOutput> {
     let heads = estimator.model.config.variant.heads().min(2);
     let mut sources: Vec<Source> = (1..=heads)
         .map(|h| Source::new(format!("head {h} (all landmarks)")))
-        .chain([Source::new("filtered (PnP input)".into())])
+        .chain(METHODS.map(|(_, name)| Source::new(name.into())))
         .collect();
     let mut main = Report::new(EvalConfig::default());
     let (mut detected, mut detected_iou50, mut posed) = (0usize, 0usize, 0usize);
@@ -357,6 +364,7 @@ pub fn evaluate(estimator: &Estimator, job: &EvalJob) -> AnyResult<EvalOutput> {
         weights: job.weights.to_path_buf(),
         config: estimator.model.config.name.clone(),
         variant: estimator.model.config.variant,
+        pose_method: solver.method,
         images: n,
         detected_percent: percent(detected),
         detected_iou50_percent: percent(detected_iou50),
@@ -376,8 +384,14 @@ pub fn evaluate(estimator: &Estimator, job: &EvalJob) -> AnyResult<EvalOutput> {
     Ok(output)
 }
 
-/// The per-head rows (PnP on all of a head's landmarks) and the filtered row
-/// (the pipeline's own pose) for one detected image.
+/// The rows of the pose methods after the per-head ones.
+const METHODS: [(PoseMethod, &str); 2] = [
+    (PoseMethod::Spec, "filtered (--pose spec)"),
+    (PoseMethod::Uncertainty, "weighted (--pose uncertainty)"),
+];
+
+/// The per-head rows (PnP on all of a head's landmarks) and the rows of the
+/// pose methods (the pipeline's own pose for its method) for one detected image.
 fn record_sources(
     sources: &mut [Source],
     object: &EvalObject,
@@ -387,7 +401,7 @@ fn record_sources(
     truth_px: &[[f64; 2]],
     estimator: &Estimator,
 ) {
-    let (filtered, heads) = sources.split_last_mut().expect("a filtered source");
+    let (heads, methods) = sources.split_at_mut(sources.len() - METHODS.len());
     for (source, head) in heads.iter_mut().zip(&estimate.landmarks) {
         let all: Vec<usize> = (0..head.len().min(truth_px.len())).collect();
         let pose = estimator
@@ -398,15 +412,19 @@ fn record_sources(
         let picked = (vectors(head, &all), vectors(truth_px, &all));
         source.record(object, camera, pose, truth, (&picked.0, &picked.1));
     }
-    let kept = &estimate.kept;
-    let picked = (vectors(head1(estimate), kept), vectors(truth_px, kept));
-    filtered.record(
-        object,
-        camera,
-        estimate.pose(),
-        truth,
-        (&picked.0, &picked.1),
-    );
+    let solver = &estimator.solver;
+    let (landmarks, spreads) = (&estimate.landmarks, &estimate.spreads);
+    for (source, (method, _)) in methods.iter_mut().zip(METHODS) {
+        let (kept, pose) = if method == estimate.method {
+            (estimate.kept.clone(), estimate.pose())
+        } else {
+            let kept = solver.landmarks_used(method, landmarks, spreads);
+            let pose = solver.pose_from(method, landmarks, spreads, &kept, camera);
+            (kept, pose.ok().map(|s| s.pose))
+        };
+        let picked = (vectors(head1(estimate), &kept), vectors(truth_px, &kept));
+        source.record(object, camera, pose, truth, (&picked.0, &picked.1));
+    }
 }
 
 fn head1(estimate: &PoseEstimate) -> &[[f64; 2]] {
@@ -439,14 +457,15 @@ impl fmt::Display for EvalOutput {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "{} / {}, object {}, {} images; weights {} ({} config, {} variant)",
+            "{} / {}, object {}, {} images; weights {} ({} config, {} variant); pose {}",
             self.data.display(),
             self.split,
             self.obj_id,
             self.images,
             self.weights.display(),
             self.config,
-            format!("{:?}", self.variant).to_lowercase()
+            format!("{:?}", self.variant).to_lowercase(),
+            format!("{:?}", self.pose_method).to_lowercase()
         )?;
         write!(f, "{}", self.summary)?;
         writeln!(
@@ -456,14 +475,14 @@ impl fmt::Display for EvalOutput {
         )?;
         writeln!(
             f,
-            "{:<24} {:>9} {:>8} {:>7} {:>7}",
+            "{:<29} {:>9} {:>8} {:>7} {:>7}",
             "landmarks", "per image", "ADD(-S)", "r px", "c px"
         )?;
         let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2}"));
         for s in &self.landmark_sources {
             writeln!(
                 f,
-                "{:<24} {:>9} {:>8.2} {:>7} {:>7}",
+                "{:<29} {:>9} {:>8.2} {:>7} {:>7}",
                 s.source,
                 opt(s.mean_landmarks),
                 s.add_or_add_s,

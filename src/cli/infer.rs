@@ -7,7 +7,7 @@ use rope_gpu::data::bop::CameraEntry;
 use rope_gpu::data::files::{load_rgb, read_json, save_image, write_json};
 use rope_gpu::data::mesh::Mesh;
 use rope_gpu::geometry::Intrinsics;
-use rope_gpu::infer::{Estimator, PoseEstimate, CHUNK};
+use rope_gpu::infer::{Estimator, PoseEstimate, PoseMethod, CHUNK};
 use serde::Serialize;
 
 use super::overlay;
@@ -35,6 +35,9 @@ pub struct InferArgs {
     /// Output folder: <stem>.json and <stem>_overlay.png per image.
     #[arg(long)]
     pub out: PathBuf,
+    /// How landmarks become a pose.
+    #[arg(long, value_enum, default_value_t = PoseMethod::Spec)]
+    pub pose: PoseMethod,
 }
 
 /// `fx,fy,cx,cy` in pixels.
@@ -80,7 +83,8 @@ pub fn run(args: InferArgs) -> Result<(), Box<dyn std::error::Error>> {
         .map(|p| stem(p))
         .collect::<Result<Vec<_>, _>>()?;
     let gpu = rope_gpu::Gpu::shared()?;
-    let estimator = Estimator::load(&gpu, &args.weights)?;
+    let mut estimator = Estimator::load(&gpu, &args.weights)?;
+    estimator.solver.method = args.pose;
     let corners = match &args.model {
         Some(path) => overlay::box_corners(&Mesh::load(path)?.points_f64()),
         None => overlay::box_corners(&estimator.object().landmarks_3d),

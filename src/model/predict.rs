@@ -2,20 +2,21 @@
 //! and its landmarks by the soft-argmax path of heads 1 and 2 (head 1 alone
 //! for the ablations): the box expanded 1.005 about its centre, the 112x112
 //! logits resized bicubically to the box's size in image pixels, softmax,
-//! expectation over cell centres, mapped back to the image.
+//! expectation over cell centres, mapped back to the image; and each
+//! landmark's spread (the covariance of its softmax), which the
+//! uncertainty-weighted pose uses.
 
 use image::RgbImage;
 
 use crate::autograd::{no_grad, Var};
 use crate::error::Result;
-use crate::geometry::boxes::BoxXyxy;
 use crate::model::input::prepare;
-use crate::model::proposals::{box_detections, BoxHeadConfig};
+use crate::model::proposals::{box_detections, BoxHeadConfig, Detection as BoxDetection};
 use crate::model::rope::{Rope, BOX_POOL, KEYPOINT_POOL};
 use crate::model::rpn::indexed;
 use crate::ops::bicubic::bicubic;
 use crate::ops::roi_align::roi_boxes;
-use crate::ops::soft_argmax::soft_argmax;
+use crate::ops::soft_argmax::{soft_argmax, soft_argmax_spread};
 
 /// Heads used at test time (head 3 only trains).
 const TEST_HEADS: usize = 2;
@@ -30,6 +31,9 @@ pub struct Detection {
     pub score: f32,
     /// Per test-time head (heads 1 and 2, or head 1 alone), the landmarks.
     pub landmarks: Vec<Vec<[f64; 2]>>,
+    /// Per head and landmark, the covariance `[xx, xy, yy]` (px²) of the
+    /// heatmap's softmax about the landmark.
+    pub spreads: Vec<Vec<[f64; 3]>>,
 }
 
 impl Rope {
@@ -72,46 +76,64 @@ impl Rope {
             let size = (input.sizes[i].0 as f32, input.sizes[i].1 as f32);
             let found = box_detections(&logits, &deltas, boxes, size, &BoxHeadConfig::rope());
             if let Some(top) = found.first() {
-                let landmarks = self.landmarks(&features, i, &top.bbox, input.scale)?;
-                *slot = Some(Detection {
-                    bbox: top.bbox.map(|v| v as f64 / input.scale),
-                    score: top.score,
-                    landmarks,
-                });
+                *slot = Some(self.with_landmarks(&features, i, top, input.scale)?);
             }
         }
         Ok(detections)
     }
 
-    /// The landmarks of the test-time heads for the box `bbox` (network pixels) of image `image`.
-    fn landmarks(
+    /// The box `top` (network pixels) of image `image` with the landmarks of
+    /// the test-time heads and their spreads, in original image pixels.
+    fn with_landmarks(
         &self,
         features: &Var,
         image: usize,
-        bbox: &BoxXyxy,
+        top: &BoxDetection,
         scale: f64,
-    ) -> Result<Vec<Vec<[f64; 2]>>> {
+    ) -> Result<Detection> {
+        let bbox = &top.bbox;
         let gpu = features.value().gpu();
         let n = features.shape()[0];
         let pooled =
             features.roi_align(&roi_boxes(gpu, &[indexed(image, bbox)], n)?, KEYPOINT_POOL)?;
-        let [x1, y1, x2, y2] = bbox.map(|v| v as f64 / scale);
+        let original = bbox.map(|v| v as f64 / scale);
+        let [x1, y1, x2, y2] = original;
         let (cx, cy) = ((x1 + x2) / 2.0, (y1 + y2) / 2.0);
         let (bw, bh) = ((x2 - x1) * BOX_EXPANSION, (y2 - y1) * BOX_EXPANSION);
         let (x0, y0) = (cx - bw / 2.0, cy - bh / 2.0);
         let (cols, rows) = (bw.ceil().max(1.0), bh.ceil().max(1.0));
-        self.keypoint_heads
-            .iter()
-            .take(TEST_HEADS)
-            .map(|head| {
-                let logits = head.forward(&pooled)?;
-                let resized = bicubic(logits.value(), [rows as usize, cols as usize])?;
-                let cells = soft_argmax(&resized)?.to_vec()?;
-                Ok(cells
+        let (sx, sy) = (bw / cols, bh / rows);
+        let mut detection = Detection {
+            bbox: original,
+            score: top.score,
+            landmarks: Vec::new(),
+            spreads: Vec::new(),
+        };
+        for head in self.keypoint_heads.iter().take(TEST_HEADS) {
+            let logits = head.forward(&pooled)?;
+            let resized = bicubic(logits.value(), [rows as usize, cols as usize])?;
+            let coords = soft_argmax(&resized)?;
+            let spread = soft_argmax_spread(&resized, &coords)?.to_vec()?;
+            let cells = coords.to_vec()?;
+            detection.landmarks.push(
+                cells
                     .chunks_exact(2)
-                    .map(|c| [x0 + c[0] as f64 * bw / cols, y0 + c[1] as f64 * bh / rows])
-                    .collect())
-            })
-            .collect()
+                    .map(|c| [x0 + c[0] as f64 * sx, y0 + c[1] as f64 * sy])
+                    .collect(),
+            );
+            detection.spreads.push(
+                spread
+                    .chunks_exact(3)
+                    .map(|v| {
+                        [
+                            v[0] as f64 * sx * sx,
+                            v[1] as f64 * sx * sy,
+                            v[2] as f64 * sy * sy,
+                        ]
+                    })
+                    .collect(),
+            );
+        }
+        Ok(detection)
     }
 }

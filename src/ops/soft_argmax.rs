@@ -51,6 +51,36 @@ pub fn soft_argmax(logits: &Tensor) -> Result<Tensor> {
     Ok(coords)
 }
 
+/// [N, C, H, W] logits and their [N, C, 2] soft-argmax -> [N, C, 3] covariance
+/// (xx, xy, yy) of the cell centre under the channel softmax, in cells².
+/// Inference only: it has no gradient.
+pub fn soft_argmax_spread(logits: &Tensor, coords: &Tensor) -> Result<Tensor> {
+    let op = "soft_argmax_spread";
+    let [maps, h, w] = soft_argmax_dims(op, logits)?;
+    let [n, c, ..] = logits.dims4(op)?;
+    if coords.shape() != [n, c, 2] {
+        return shape_err(
+            op,
+            format!(
+                "coords {:?} for logits {:?} (want [{n}, {c}, 2])",
+                coords.shape(),
+                logits.shape()
+            ),
+        );
+    }
+    coords.expect_dtype(op, DType::F32)?;
+    let spread = Tensor::empty(logits.gpu(), op, &[n, c, 3], DType::F32)?;
+    launch(
+        logits.gpu(),
+        &shaders::SOFT_ARGMAX,
+        "soft_argmax_spread",
+        &Params { maps, h, w },
+        &[logits, coords, &spread],
+        per_map(logits, maps)?,
+    )?;
+    Ok(spread)
+}
+
 /// Gradient w.r.t. the logits from the forward's `coords` and their gradient.
 pub fn soft_argmax_backward(logits: &Tensor, coords: &Tensor, grad: &Tensor) -> Result<Tensor> {
     let op = "soft_argmax_backward";

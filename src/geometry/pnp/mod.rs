@@ -20,7 +20,7 @@ use super::pose::Pose;
 use correspondences::Correspondences;
 
 pub use epnp::epnp;
-pub use lm::refine_lm;
+pub use lm::{refine_lm, refine_lm_weighted, Weighting};
 pub use p3p::p3p;
 pub use ransac::RansacParams;
 
