@@ -73,6 +73,22 @@ fn loss_benches(c: &mut Criterion) {
         }))
     });
 
+    // inference's box-sized maps (a 141 px box takes the scalar entry points);
+    // the spread is counted by the logits it must read, once
+    let boxed = filled(&gpu, &[2, 11, 141, 141], 4, |u| u * 16.0 - 8.0);
+    let coords = soft_argmax::soft_argmax(&boxed).unwrap();
+    g.throughput(Throughput::Bytes((boxed.numel() * 4) as u64));
+    g.bench_function("soft-argmax forward 2x11x141x141", |b| {
+        b.iter_custom(timed(&gpu, &mut || {
+            drop(soft_argmax::soft_argmax(&boxed).unwrap())
+        }))
+    });
+    g.bench_function("soft-argmax spread 2x11x141x141", |b| {
+        b.iter_custom(timed(&gpu, &mut || {
+            drop(soft_argmax::soft_argmax_spread(&boxed, &coords).unwrap())
+        }))
+    });
+
     // 30 M parameters as three tensors; reads param, grad, m, v, writes three
     let tensors: Vec<[Tensor; 4]> = (0..3)
         .map(|i| [0, 1, 2, 3].map(|k| filled(&gpu, &[10_000_000], 10 * i + k, |u| u)))
