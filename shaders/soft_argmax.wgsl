@@ -69,6 +69,11 @@ fn store_expectation(lane: u32, map: MapId, acc: vec3<f32>) {
     }
 }
 
+// The coordinates the forward wrote for map `index`.
+fn saved_mean(index: u32) -> vec2<f32> {
+    return vec2<f32>(coords[2u * index], coords[2u * index + 1u]);
+}
+
 // dz = p * (g . (c - E[c])), c the cell centre
 @compute @workgroup_size(LANES)
 fn soft_argmax_backward(@builtin(local_invocation_index) lane: u32, @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
@@ -76,7 +81,7 @@ fn soft_argmax_backward(@builtin(local_invocation_index) lane: u32, @builtin(wor
     let size = p.h * p.w;
     let base = map.index * size;
     let s = map_softmax(lane, base, size);
-    let mean = vec2<f32>(coords[2u * map.index], coords[2u * map.index + 1u]);
+    let mean = saved_mean(map.index);
     let g = vec2<f32>(grad[2u * map.index], grad[2u * map.index + 1u]);
     if map.owner {
         for (var i = lane; i < size; i += LANES) {
@@ -95,7 +100,7 @@ fn soft_argmax_spread(@builtin(local_invocation_index) lane: u32, @builtin(workg
     let size = p.h * p.w;
     let base = map.index * size;
     let s = map_softmax(lane, base, size);
-    let mean = vec2<f32>(coords[2u * map.index], coords[2u * map.index + 1u]);
+    let mean = saved_mean(map.index);
     var acc = vec3<f32>(0.0);
     for (var i = lane; i < size; i += LANES) {
         let d = centre(i) - mean;
@@ -145,7 +150,7 @@ fn soft_argmax_backward4(@builtin(local_invocation_index) lane: u32, @builtin(wo
     let size4 = p.h * p.w / 4u;
     let base4 = map.index * size4;
     let s = map_softmax4(lane, base4, size4);
-    let mean = vec2<f32>(coords[2u * map.index], coords[2u * map.index + 1u]);
+    let mean = saved_mean(map.index);
     let g = vec2<f32>(grad[2u * map.index], grad[2u * map.index + 1u]);
     if map.owner {
         for (var i = lane; i < size4; i += LANES) {

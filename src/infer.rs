@@ -456,6 +456,18 @@ mod tests {
         }
     }
 
+    /// Head 2 for `head1`: it agrees on 0, 3, 5 (< 1 px) and is off by 2 px or
+    /// more elsewhere; landmark 8 is the closest of the rest, so the spec's
+    /// filter keeps 0, 3, 5, 8.
+    fn disagreeing(head1: &[[f64; 2]]) -> Vec<[f64; 2]> {
+        let offsets = [0.2, 4.0, 5.0, 0.5, 6.0, 0.9, 7.0, 8.0, 2.0, 9.0, 3.0];
+        head1
+            .iter()
+            .zip(offsets)
+            .map(|(p, d)| [p[0] + d, p[1]])
+            .collect()
+    }
+
     fn assert_exact(estimate: &PoseEstimate) {
         assert_eq!(estimate.status, Status::Ok, "{:?}", estimate.failure);
         let pose = estimate.pose().unwrap();
@@ -484,14 +496,7 @@ mod tests {
         let solver = PoseSolver::new(object());
         let camera = Intrinsics::linemod();
         let head1 = projected(&solver.object, &camera);
-        // Head 2 agrees on 0, 3, 5 (< 1 px) and is off by 2 px or more elsewhere;
-        // landmark 8 is the closest of the rest, so it fills the fourth place.
-        let offsets = [0.2, 4.0, 5.0, 0.5, 6.0, 0.9, 7.0, 8.0, 2.0, 9.0, 3.0];
-        let head2 = head1
-            .iter()
-            .zip(offsets)
-            .map(|(p, d)| [p[0] + d, p[1]])
-            .collect();
+        let head2 = disagreeing(&head1);
         let estimate = solver.solve(Some(&detection(vec![head1, head2])), &camera, 0.0);
         assert_eq!(estimate.kept, vec![0, 3, 5, 8]);
         assert_exact(&estimate);
@@ -589,7 +594,7 @@ mod tests {
         let mut solver = PoseSolver::new(object());
         let camera = Intrinsics::linemod();
         // Landmarks scattered with no pose behind them: no 5-point sample
-        // explains itself within 8 px, while the spec's 4 agreeing landmarks
+        // explains itself within 8 px, while the spec's 4 kept landmarks
         // still give P3P's pose.
         let head1: Vec<[f64; 2]> = (0..11)
             .map(|i| {
@@ -600,13 +605,7 @@ mod tests {
                 ]
             })
             .collect();
-        let offsets = [0.2, 4.0, 5.0, 0.5, 6.0, 0.9, 7.0, 8.0, 2.0, 9.0, 3.0];
-        let head2 = head1
-            .iter()
-            .zip(offsets)
-            .map(|(p, d)| [p[0] + d, p[1]])
-            .collect();
-        let detection = detection(vec![head1.clone(), head2]);
+        let detection = detection(vec![head1.clone(), disagreeing(&head1)]);
         let all: Vec<usize> = (0..11).collect();
         assert_eq!(
             solver.pnp(&head1, &all, &camera).unwrap_err(),
