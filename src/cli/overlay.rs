@@ -1,6 +1,7 @@
 //! Overlay images: the detection box, head-1 landmarks (kept ones filled,
-//! dropped ones as rings) and the object's 3-D bounding box projected with
-//! the estimated pose (and, where known, the true one). Hand-written
+//! dropped ones as rings) with the one-standard-deviation ellipse of their
+//! heatmap's spread, and the object's 3-D bounding box projected with the
+//! estimated pose (and, where known, the true one). Hand-written
 //! rasterisation on an `RgbImage`, enough for a picture to look at.
 
 use image::{Rgb, RgbImage};
@@ -69,12 +70,37 @@ pub fn draw(
         }
     }
     if let Some(head1) = estimate.landmarks.first() {
+        let spreads = estimate.spreads.first().map_or(&[][..], |s| &s[..]);
         for (i, &p) in head1.iter().enumerate() {
             let kept = estimate.kept.contains(&i);
-            dot(&mut out, p, 3.0, !kept, if kept { KEPT } else { DROPPED });
+            let colour = if kept { KEPT } else { DROPPED };
+            dot(&mut out, p, 3.0, !kept, colour);
+            if let Some(&spread) = spreads.get(i) {
+                ellipse(&mut out, p, spread, colour);
+            }
         }
     }
     out
+}
+
+/// The one-standard-deviation ellipse of the covariance `[xx, xy, yy]` about
+/// `centre`: `centre + L u` over the unit circle, with `L Lᵀ` the covariance.
+/// Nothing where the covariance is not positive definite.
+fn ellipse(image: &mut RgbImage, centre: [f64; 2], [xx, xy, yy]: [f64; 3], colour: Rgb<u8>) {
+    let l11 = xx.sqrt();
+    let l21 = xy / l11;
+    let l22 = (yy - l21 * l21).sqrt();
+    if !(l11 > 0.0 && l22 > 0.0 && l11.is_finite() && l22.is_finite()) {
+        return;
+    }
+    const SEGMENTS: usize = 32;
+    let at = |k: usize| {
+        let (sin, cos) = (k as f64 * std::f64::consts::TAU / SEGMENTS as f64).sin_cos();
+        [centre[0] + l11 * cos, centre[1] + l21 * cos + l22 * sin]
+    };
+    for k in 0..SEGMENTS {
+        line(image, at(k), at(k + 1), colour);
+    }
 }
 
 fn cuboid(
@@ -180,5 +206,22 @@ mod tests {
         line(&mut image, [f64::NAN, 0.0], [3.0, 3.0], BOX);
         assert_eq!(*image.get_pixel(9, 5), BOX);
         dot(&mut image, [0.0, 0.0], 3.0, true, KEPT);
+    }
+
+    #[test]
+    fn a_spread_is_drawn_as_its_standard_deviation_ellipse() {
+        let mut image = RgbImage::new(100, 100);
+        // sd 10 px across, 5 px down
+        ellipse(&mut image, [50.0, 50.0], [100.0, 0.0, 25.0], KEPT);
+        for (x, y) in [(60, 50), (40, 50), (50, 55), (50, 45)] {
+            assert_eq!(*image.get_pixel(x, y), KEPT, "({x}, {y})");
+        }
+        for (x, y) in [(50, 50), (65, 50), (50, 60)] {
+            assert_ne!(*image.get_pixel(x, y), KEPT, "({x}, {y})");
+        }
+        let before = image.clone();
+        ellipse(&mut image, [50.0, 50.0], [1.0, 5.0, 1.0], DROPPED);
+        ellipse(&mut image, [50.0, 50.0], [f64::NAN, 0.0, 1.0], DROPPED);
+        assert_eq!(image, before, "no ellipse of a covariance that is not one");
     }
 }
