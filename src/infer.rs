@@ -45,8 +45,9 @@ pub enum PoseMethod {
 /// beyond about a pixel, and a collapsed map cannot outweigh the rest.
 pub const SPREAD_FLOOR_PX2: f64 = 1.0;
 
-/// Huber threshold of the weighted error, in standard deviations of the
-/// landmark's own spread: beyond it a landmark pulls with a bounded force.
+/// Huber threshold on each landmark's whitened residual: its Mahalanobis
+/// distance under its own spread (1 is one standard deviation along the
+/// residual's direction). Beyond it a landmark pulls with a bounded force.
 pub const HUBER_SIGMAS: f64 = 1.0;
 
 /// What came out for one image.
@@ -121,6 +122,11 @@ pub struct PoseEstimate {
 }
 
 impl PoseEstimate {
+    /// Head 1's landmarks (empty when nothing was detected).
+    pub fn head1(&self) -> &[[f64; 2]] {
+        first(&self.landmarks)
+    }
+
     /// The pose as the geometry type, if one was found.
     pub fn pose(&self) -> Option<Pose> {
         self.pose.as_ref().map(EstimatedPose::to_pose)
@@ -193,8 +199,11 @@ impl PoseSolver {
     }
 
     /// RANSAC PnP on the head-1 landmarks `indices` (the spec's pose where
-    /// that finds none), then LM on all of them weighted by their `spreads`;
-    /// inliers are those within RANSAC's threshold of the pose.
+    /// RANSAC finds no consensus or only one behind the camera), then LM on
+    /// all of them weighted by their `spreads`. Inliers are the landmarks
+    /// within RANSAC's threshold of the final pose, and the RMSE is over them
+    /// (over all, where none is within it). Without a usable spread for every
+    /// landmark the start is returned, unweighted.
     fn weighted_pnp(
         &self,
         landmarks: &[Vec<[f64; 2]>],
@@ -203,22 +212,27 @@ impl PoseSolver {
         camera: &Intrinsics,
     ) -> std::result::Result<PnpSolution, PnpError> {
         let pixels = first(landmarks);
-        let start = self.pnp(pixels, indices, camera).or_else(|e| {
-            self.pnp(pixels, &self.keep(landmarks), camera)
-                .map_err(|_| e)
-        })?;
-        let covariances: Vec<[f64; 3]> = indices.iter().map(|&i| spreads[i]).collect();
-        let Some(weighting) =
-            Weighting::from_covariances(&covariances, SPREAD_FLOOR_PX2, HUBER_SIGMAS)
+        let start = match self.pnp(pixels, indices, camera) {
+            Err(e @ (PnpError::NoConsensus | PnpError::BehindCamera)) => self
+                .pnp(pixels, &self.keep(landmarks), camera)
+                .map_err(|_| e),
+            result => result,
+        }?;
+        let covariances: Option<Vec<[f64; 3]>> =
+            indices.iter().map(|&i| spreads.get(i).copied()).collect();
+        let Some(weighting) = covariances
+            .and_then(|c| Weighting::from_covariances(&c, SPREAD_FLOOR_PX2, HUBER_SIGMAS))
         else {
             return Ok(start);
         };
+        // `pnp` has checked `indices` against the object and the pixels.
         let model: Vec<Vector3<f64>> = indices
             .iter()
             .map(|&i| self.object.landmarks_3d[i].into())
             .collect();
         let image: Vec<Vector2<f64>> = indices.iter().map(|&i| pixels[i].into()).collect();
-        // Every step keeps the points in front of the camera, as `start` has them.
+        // The refinement moves only with every point in front of the camera,
+        // and otherwise returns `start`, whose inliers are in front.
         let pose = refine_lm_weighted(&model, &image, &weighting, camera, &start.pose);
         let errors: Vec<(usize, f64)> = indices
             .iter()
@@ -557,35 +571,43 @@ mod tests {
     fn uncertainty_trusts_landmarks_as_far_as_their_spread_says() {
         let mut solver = PoseSolver::new(object());
         let camera = Intrinsics::linemod();
-        let truth_px = projected(&solver.object, &camera);
-        // Every landmark a few px off, by what its map's spread says; four of
-        // them far off and broad. Heads 1 and 2 agree nowhere within 1 px, so the
-        // spec's filter keeps 4 landmarks, among them broad ones.
-        let mut head1 = truth_px.clone();
+        // Four landmarks 7.6 px off the same way with maps that spread 12 px,
+        // the rest 1 px off with maps of 2 px: all within RANSAC's 8 px, so only the
+        // weighting can tell them apart. Heads 1 and 2 agree nowhere within
+        // 1 px, so the spec's filter keeps 4 landmarks, broad ones among them.
+        let mut head1 = projected(&solver.object, &camera);
         let mut spreads = vec![[4.0, 0.0, 4.0]; 11];
         for (i, p) in head1.iter_mut().enumerate() {
-            let t = i as f64;
-            let off = if i % 3 == 0 { 12.0 } else { 2.0 };
-            *p = [p[0] + off * (2.1 * t).cos(), p[1] + off * (1.3 * t).sin()];
-            if i % 3 == 0 {
+            let angle = 2.1 * i as f64;
+            *p = if i % 3 == 0 {
                 spreads[i] = [144.0, 0.0, 144.0];
-            }
+                [p[0] + 7.0, p[1] + 3.0]
+            } else {
+                [p[0] + angle.cos(), p[1] + angle.sin()]
+            };
         }
         let head2: Vec<[f64; 2]> = head1.iter().map(|p| [p[0] + 1.5, p[1]]).collect();
         let detection = Detection {
             spreads: vec![spreads.clone(), spreads],
-            ..detection(vec![head1, head2])
+            ..detection(vec![head1.clone(), head2])
         };
         let error = |solver: &PoseSolver| {
             let pose = solver.solve(Some(&detection), &camera, 0.0).pose().unwrap();
             pose.translation_error(&truth())
         };
         let spec = error(&solver);
+        let all: Vec<usize> = (0..11).collect();
+        let unweighted = solver.pnp(&head1, &all, &camera).unwrap();
+        assert_eq!(
+            unweighted.inliers, all,
+            "every landmark within RANSAC's threshold"
+        );
+        let unweighted = unweighted.pose.translation_error(&truth());
         solver.method = PoseMethod::Uncertainty;
         let weighted = error(&solver);
         assert!(
-            weighted < spec / 2.0,
-            "weighted {weighted} mm, spec {spec} mm"
+            weighted < spec / 2.0 && weighted < unweighted / 2.0,
+            "weighted {weighted} mm, spec {spec} mm, unweighted {unweighted} mm"
         );
     }
 
@@ -616,6 +638,12 @@ mod tests {
         solver.method = PoseMethod::Uncertainty;
         let weighted = solver.solve(Some(&detection), &camera, 0.0);
         assert_eq!(weighted.status, Status::Ok, "{:?}", weighted.failure);
+        // A length error is not a missing consensus: no fallback past it.
+        let mut short = solver.clone();
+        short.object.landmarks_3d.truncate(10);
+        let weighted = short.solve(Some(&detection), &camera, 0.0);
+        assert_eq!(weighted.status, Status::NoValidPose);
+        assert!(weighted.failure.unwrap().contains("10 model points"));
     }
 
     #[test]

@@ -321,7 +321,7 @@ pub fn evaluate(estimator: &Estimator, job: &EvalJob) -> AnyResult<EvalOutput> {
                 main.record_landmarks(
                     &object,
                     &LandmarkErrors::new(
-                        &vectors(head1(estimate), kept),
+                        &vectors(estimate.head1(), kept),
                         &vectors(&truth_px, kept),
                     ),
                 );
@@ -422,13 +422,9 @@ fn record_sources(
             let pose = solver.pose_from(method, landmarks, spreads, &kept, camera);
             (kept, pose.ok().map(|s| s.pose))
         };
-        let picked = (vectors(head1(estimate), &kept), vectors(truth_px, &kept));
+        let picked = (vectors(estimate.head1(), &kept), vectors(truth_px, &kept));
         source.record(object, camera, pose, truth, (&picked.0, &picked.1));
     }
-}
-
-fn head1(estimate: &PoseEstimate) -> &[[f64; 2]] {
-    estimate.landmarks.first().map_or(&[], |h| h)
 }
 
 fn add_timings(sum: &mut Timings, t: &Timings) {

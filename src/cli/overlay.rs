@@ -69,15 +69,13 @@ pub fn draw(
             line(&mut out, a, b, BOX);
         }
     }
-    if let Some(head1) = estimate.landmarks.first() {
-        let spreads = estimate.spreads.first().map_or(&[][..], |s| &s[..]);
-        for (i, &p) in head1.iter().enumerate() {
-            let kept = estimate.kept.contains(&i);
-            let colour = if kept { KEPT } else { DROPPED };
-            dot(&mut out, p, 3.0, !kept, colour);
-            if let Some(&spread) = spreads.get(i) {
-                ellipse(&mut out, p, spread, colour);
-            }
+    let spreads = estimate.spreads.first().map_or(&[][..], |s| &s[..]);
+    for (i, &p) in estimate.head1().iter().enumerate() {
+        let kept = estimate.kept.contains(&i);
+        let colour = if kept { KEPT } else { DROPPED };
+        dot(&mut out, p, 3.0, !kept, colour);
+        if let Some(&spread) = spreads.get(i) {
+            ellipse(&mut out, p, spread, colour);
         }
     }
     out

@@ -55,7 +55,8 @@ pub fn refine_lm(
 }
 
 /// [`refine_lm`] of the weighted, robust error `sum rho(|W_i r_i|)` of `weighting`
-/// (iteratively reweighted: Huber's weight per point at each step).
+/// (iteratively reweighted: Huber's weight per point at each step). `initial`
+/// comes back unchanged where `weighting` has not one matrix per point.
 pub fn refine_lm_weighted(
     model: &[Vector3<f64>],
     pixels: &[Vector2<f64>],
@@ -63,6 +64,9 @@ pub fn refine_lm_weighted(
     camera: &Intrinsics,
     initial: &Pose,
 ) -> Pose {
+    if weighting.whitening.len() != model.len().min(pixels.len()) {
+        return *initial;
+    }
     refine(model, pixels, Some(weighting), camera, initial)
 }
 
@@ -254,8 +258,8 @@ mod tests {
         let refined = refine_lm_weighted(&model, &pixels, &exact, &camera, &start);
         assert!(refined.rotation_error_deg(&truth) < 1e-7);
         assert!(refined.translation_error(&truth) < 1e-6);
-        // Three landmarks 25-35 px off that say so (20 px spread), the rest 1 px
-        // off (about their 1 px spread): the weighted pose keeps to the good ones.
+        // Three landmarks about 40 px off that say so (20 px spread), the rest
+        // about 1 px off (their 1 px spread): the weighted pose keeps to the good ones.
         let mut covariances = vec![[1.0, 0.0, 1.0]; 11];
         for (i, px) in pixels.iter_mut().enumerate() {
             let t = i as f64;
@@ -275,5 +279,11 @@ mod tests {
         );
         assert!(dw < dp / 4.0, "weighted {dw} mm, plain {dp} mm");
         assert!(weighted.rotation_error_deg(&truth) < plain.rotation_error_deg(&truth) / 4.0);
+        // a weighting for other points leaves the pose as it was
+        let short = Weighting::from_covariances(&covariances[..5], 0.0, 1.0).unwrap();
+        assert_eq!(
+            refine_lm_weighted(&model, &pixels, &short, &camera, &start),
+            start
+        );
     }
 }
