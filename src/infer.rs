@@ -15,7 +15,7 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::geometry::{
-    refine_lm_weighted, solve_pnp, Intrinsics, LandmarkFilter, PnpError, PnpSolution, Pose,
+    refine_pnp_weighted, solve_pnp, Intrinsics, LandmarkFilter, PnpError, PnpSolution, Pose,
     RansacParams, Weighting,
 };
 use crate::gpu::Gpu;
@@ -127,6 +127,11 @@ impl PoseEstimate {
         first(&self.landmarks)
     }
 
+    /// The spreads of head 1's landmarks (empty when nothing was detected).
+    pub fn head1_spreads(&self) -> &[[f64; 3]] {
+        first(&self.spreads)
+    }
+
     /// The pose as the geometry type, if one was found.
     pub fn pose(&self) -> Option<Pose> {
         self.pose.as_ref().map(EstimatedPose::to_pose)
@@ -200,9 +205,8 @@ impl PoseSolver {
 
     /// RANSAC PnP on the head-1 landmarks `indices` (the spec's pose where
     /// RANSAC finds no consensus or only one behind the camera), then LM on
-    /// all of them weighted by their `spreads`. Inliers are the landmarks
-    /// within RANSAC's threshold of the final pose, and the RMSE is over them
-    /// (over all, where none is within it). Without a usable spread for every
+    /// all of them weighted by their `spreads` (`refine_pnp_weighted`, with
+    /// RANSAC's threshold for the inliers). Without a usable spread for every
     /// landmark the start is returned, unweighted.
     fn weighted_pnp(
         &self,
@@ -225,37 +229,34 @@ impl PoseSolver {
         else {
             return Ok(start);
         };
-        // `pnp` has checked `indices` against the object and the pixels.
-        let model: Vec<Vector3<f64>> = indices
+        let (object, image) = self.correspondences(pixels, indices)?;
+        let threshold = self.ransac.reprojection_threshold_px;
+        let mut solution =
+            refine_pnp_weighted(&object, &image, &weighting, camera, &start.pose, threshold)?;
+        solution.inliers = solution.inliers.iter().map(|&k| indices[k]).collect();
+        Ok(solution)
+    }
+
+    /// The model points and pixels of the landmarks `indices`.
+    fn correspondences(
+        &self,
+        pixels: &[[f64; 2]],
+        indices: &[usize],
+    ) -> std::result::Result<Matched, PnpError> {
+        let model = &self.object.landmarks_3d;
+        if let Some(&bad) = indices
             .iter()
-            .map(|&i| self.object.landmarks_3d[i].into())
-            .collect();
-        let image: Vec<Vector2<f64>> = indices.iter().map(|&i| pixels[i].into()).collect();
-        // The refinement moves only with every point in front of the camera,
-        // and otherwise returns `start`, whose inliers are in front.
-        let pose = refine_lm_weighted(&model, &image, &weighting, camera, &start.pose);
-        let errors: Vec<(usize, f64)> = indices
-            .iter()
-            .zip(model.iter().zip(&image))
-            .filter_map(|(&i, (m, px))| Some((i, (camera.project(&pose, m)? - px).norm())))
-            .collect();
-        let inliers: Vec<(usize, f64)> = errors
-            .iter()
-            .copied()
-            .filter(|&(_, e)| e <= self.ransac.reprojection_threshold_px)
-            .collect();
-        let counted = if inliers.is_empty() {
-            &errors
-        } else {
-            &inliers
-        };
-        let rmse_px =
-            (counted.iter().map(|(_, e)| e * e).sum::<f64>() / counted.len().max(1) as f64).sqrt();
-        Ok(PnpSolution {
-            pose,
-            inliers: inliers.into_iter().map(|(i, _)| i).collect(),
-            rmse_px,
-        })
+            .find(|&&i| i >= model.len() || i >= pixels.len())
+        {
+            return Err(PnpError::LengthMismatch {
+                object: model.len(),
+                image: pixels.len().max(bad + 1),
+            });
+        }
+        Ok((
+            indices.iter().map(|&i| model[i].into()).collect(),
+            indices.iter().map(|&i| pixels[i].into()).collect(),
+        ))
     }
 
     /// RANSAC PnP on the landmarks `indices` of `pixels` (one head's
@@ -267,18 +268,7 @@ impl PoseSolver {
         indices: &[usize],
         camera: &Intrinsics,
     ) -> std::result::Result<PnpSolution, PnpError> {
-        let model = &self.object.landmarks_3d;
-        if let Some(&bad) = indices
-            .iter()
-            .find(|&&i| i >= model.len() || i >= pixels.len())
-        {
-            return Err(PnpError::LengthMismatch {
-                object: model.len(),
-                image: pixels.len().max(bad + 1),
-            });
-        }
-        let object: Vec<Vector3<f64>> = indices.iter().map(|&i| model[i].into()).collect();
-        let image: Vec<Vector2<f64>> = indices.iter().map(|&i| pixels[i].into()).collect();
+        let (object, image) = self.correspondences(pixels, indices)?;
         let mut solution = solve_pnp(&object, &image, camera, &self.ransac)?;
         if !(solution.pose.translation.z > 0.0 && solution.pose.is_finite()) {
             return Err(PnpError::BehindCamera);
@@ -347,6 +337,9 @@ impl PoseSolver {
         estimate
     }
 }
+
+/// Model points and their pixels, in the order of the landmark indices.
+type Matched = (Vec<Vector3<f64>>, Vec<Vector2<f64>>);
 
 /// Head 1's entries, if any.
 fn first<T>(heads: &[Vec<T>]) -> &[T] {

@@ -69,7 +69,7 @@ pub fn draw(
             line(&mut out, a, b, BOX);
         }
     }
-    let spreads = estimate.spreads.first().map_or(&[][..], |s| &s[..]);
+    let spreads = estimate.head1_spreads();
     for (i, &p) in estimate.head1().iter().enumerate() {
         let kept = estimate.kept.contains(&i);
         let colour = if kept { KEPT } else { DROPPED };

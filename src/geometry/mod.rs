@@ -17,5 +17,8 @@ pub use camera::{CameraError, Intrinsics};
 pub use fps::{farthest_point_sampling, FpsError, DEFAULT_LANDMARK_COUNT};
 pub use landmark_filter::LandmarkFilter;
 pub use nalgebra::{Matrix3, Vector2, Vector3};
-pub use pnp::{refine_lm_weighted, solve_pnp, PnpError, PnpSolution, RansacParams, Weighting};
+pub use pnp::{
+    refine_lm_weighted, refine_pnp_weighted, solve_pnp, PnpError, PnpSolution, RansacParams,
+    Weighting,
+};
 pub use pose::Pose;

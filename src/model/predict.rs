@@ -15,6 +15,7 @@ use crate::model::proposals::{box_detections, BoxHeadConfig, Detection as BoxDet
 use crate::model::rope::{Rope, BOX_POOL, KEYPOINT_POOL};
 use crate::model::rpn::indexed;
 use crate::ops::bicubic::bicubic;
+use crate::ops::channels::concat;
 use crate::ops::roi_align::roi_boxes;
 use crate::ops::soft_argmax::{soft_argmax, soft_argmax_spread};
 
@@ -103,37 +104,46 @@ impl Rope {
         let (x0, y0) = (cx - bw / 2.0, cy - bh / 2.0);
         let (cols, rows) = (bw.ceil().max(1.0), bh.ceil().max(1.0));
         let (sx, sy) = (bw / cols, bh / rows);
-        let mut detection = Detection {
+        // Both heads' maps as one batch: one resize, one soft-argmax and spread, one
+        // readback of each for the image.
+        let logits = self
+            .keypoint_heads
+            .iter()
+            .take(TEST_HEADS)
+            .map(|head| head.forward(&pooled))
+            .collect::<Result<Vec<Var>>>()?;
+        let maps = concat(&logits.iter().map(Var::value).collect::<Vec<_>>())?;
+        let resized = bicubic(&maps, [rows as usize, cols as usize])?;
+        let coords = soft_argmax(&resized)?;
+        let spread = soft_argmax_spread(&resized, &coords)?.to_vec()?;
+        let cells = coords.to_vec()?;
+        let landmarks = self.config.keypoints.landmarks;
+        let detection = Detection {
             bbox: original,
             score: top.score,
-            landmarks: Vec::new(),
-            spreads: Vec::new(),
+            landmarks: cells
+                .chunks_exact(2 * landmarks)
+                .map(|head| {
+                    head.chunks_exact(2)
+                        .map(|c| [x0 + c[0] as f64 * sx, y0 + c[1] as f64 * sy])
+                        .collect()
+                })
+                .collect(),
+            spreads: spread
+                .chunks_exact(3 * landmarks)
+                .map(|head| {
+                    head.chunks_exact(3)
+                        .map(|v| {
+                            [
+                                v[0] as f64 * sx * sx,
+                                v[1] as f64 * sx * sy,
+                                v[2] as f64 * sy * sy,
+                            ]
+                        })
+                        .collect()
+                })
+                .collect(),
         };
-        for head in self.keypoint_heads.iter().take(TEST_HEADS) {
-            let logits = head.forward(&pooled)?;
-            let resized = bicubic(logits.value(), [rows as usize, cols as usize])?;
-            let coords = soft_argmax(&resized)?;
-            let spread = soft_argmax_spread(&resized, &coords)?.to_vec()?;
-            let cells = coords.to_vec()?;
-            detection.landmarks.push(
-                cells
-                    .chunks_exact(2)
-                    .map(|c| [x0 + c[0] as f64 * sx, y0 + c[1] as f64 * sy])
-                    .collect(),
-            );
-            detection.spreads.push(
-                spread
-                    .chunks_exact(3)
-                    .map(|v| {
-                        [
-                            v[0] as f64 * sx * sx,
-                            v[1] as f64 * sx * sy,
-                            v[2] as f64 * sy * sy,
-                        ]
-                    })
-                    .collect(),
-            );
-        }
         Ok(detection)
     }
 }

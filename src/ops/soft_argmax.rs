@@ -34,6 +34,35 @@ fn soft_argmax_dims(op: &'static str, logits: &Tensor) -> Result<[u32; 3]> {
     Ok([maps, h, w])
 }
 
+/// The kernel parameters of `logits` and its [N, C], once each of `named`
+/// (what it is called, the tensor) is an f32 [N, C, 2] of per-map (x, y).
+fn per_map_coords(
+    op: &'static str,
+    logits: &Tensor,
+    named: &[(&str, &Tensor)],
+) -> Result<(Params, [usize; 2])> {
+    let [maps, h, w] = soft_argmax_dims(op, logits)?;
+    let [n, c, ..] = logits.dims4(op)?;
+    if named.iter().any(|(_, t)| t.shape() != [n, c, 2]) {
+        let given: Vec<String> = named
+            .iter()
+            .map(|(name, t)| format!("{name} {:?}", t.shape()))
+            .collect();
+        return shape_err(
+            op,
+            format!(
+                "{} for logits {:?} (want [{n}, {c}, 2])",
+                given.join(" and "),
+                logits.shape()
+            ),
+        );
+    }
+    for (_, t) in named {
+        t.expect_dtype(op, DType::F32)?;
+    }
+    Ok((Params { maps, h, w }, [n, c]))
+}
+
 /// [N, C, H, W] logits -> [N, C, 2] expected (x, y).
 pub fn soft_argmax(logits: &Tensor) -> Result<Tensor> {
     let op = "soft_argmax";
@@ -56,27 +85,15 @@ pub fn soft_argmax(logits: &Tensor) -> Result<Tensor> {
 /// Inference only: it has no gradient.
 pub fn soft_argmax_spread(logits: &Tensor, coords: &Tensor) -> Result<Tensor> {
     let op = "soft_argmax_spread";
-    let [maps, h, w] = soft_argmax_dims(op, logits)?;
-    let [n, c, ..] = logits.dims4(op)?;
-    if coords.shape() != [n, c, 2] {
-        return shape_err(
-            op,
-            format!(
-                "coords {:?} for logits {:?} (want [{n}, {c}, 2])",
-                coords.shape(),
-                logits.shape()
-            ),
-        );
-    }
-    coords.expect_dtype(op, DType::F32)?;
+    let (params, [n, c]) = per_map_coords(op, logits, &[("coords", coords)])?;
     let spread = Tensor::empty(logits.gpu(), op, &[n, c, 3], DType::F32)?;
     launch(
         logits.gpu(),
         &shaders::SOFT_ARGMAX,
         "soft_argmax_spread",
-        &Params { maps, h, w },
+        &params,
         &[logits, coords, &spread],
-        per_map(logits, maps)?,
+        per_map(logits, params.maps)?,
     )?;
     Ok(spread)
 }
@@ -84,28 +101,19 @@ pub fn soft_argmax_spread(logits: &Tensor, coords: &Tensor) -> Result<Tensor> {
 /// Gradient w.r.t. the logits from the forward's `coords` and their gradient.
 pub fn soft_argmax_backward(logits: &Tensor, coords: &Tensor, grad: &Tensor) -> Result<Tensor> {
     let op = "soft_argmax_backward";
-    let [maps, h, w] = soft_argmax_dims(op, logits)?;
-    let [n, c, ..] = logits.dims4(op)?;
-    if coords.shape() != [n, c, 2] || grad.shape() != [n, c, 2] {
-        return shape_err(
-            op,
-            format!(
-                "coords {:?} and gradient {:?} for logits {:?} (want [{n}, {c}, 2])",
-                coords.shape(),
-                grad.shape(),
-                logits.shape()
-            ),
-        );
-    }
-    grad.expect_dtype(op, DType::F32)?;
+    let (params, _) = per_map_coords(op, logits, &[("coords", coords), ("gradient", grad)])?;
     let out = Tensor::empty(logits.gpu(), op, logits.shape(), DType::F32)?;
     launch(
         logits.gpu(),
         &shaders::SOFT_ARGMAX,
-        map_entry(h * w, "soft_argmax_backward", "soft_argmax_backward4"),
-        &Params { maps, h, w },
+        map_entry(
+            params.h * params.w,
+            "soft_argmax_backward",
+            "soft_argmax_backward4",
+        ),
+        &params,
         &[logits, coords, grad, &out],
-        per_map(logits, maps)?,
+        per_map(logits, params.maps)?,
     )?;
     Ok(out)
 }

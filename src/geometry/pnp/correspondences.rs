@@ -74,6 +74,14 @@ impl Correspondences {
             .map_or(f64::INFINITY, |p| (p - self.pixels[i]).norm_squared())
     }
 
+    /// The correspondences (ascending) within `threshold_px` of their pixel under `pose`.
+    pub fn inliers(&self, pose: &Pose, threshold_px: f64) -> Vec<usize> {
+        let threshold = threshold_px * threshold_px;
+        (0..self.len())
+            .filter(|&i| self.squared_error(pose, i) <= threshold)
+            .collect()
+    }
+
     /// Root mean square reprojection error over `indices`, pixels.
     pub fn rmse(&self, pose: &Pose, indices: &[usize]) -> f64 {
         let sum: f64 = indices.iter().map(|&i| self.squared_error(pose, i)).sum();

@@ -96,6 +96,29 @@ pub fn solve_pnp(
     })
 }
 
+/// `start` refined on every correspondence with `weighting` ([`refine_lm_weighted`]);
+/// the inliers are the correspondences within `threshold_px` of the result, and the
+/// RMSE is over them (over all, where none is).
+pub fn refine_pnp_weighted(
+    object: &[Vector3<f64>],
+    pixels: &[Vector2<f64>],
+    weighting: &Weighting,
+    camera: &Intrinsics,
+    start: &Pose,
+    threshold_px: f64,
+) -> Result<PnpSolution, PnpError> {
+    let data = Correspondences::new(object, pixels, camera)?;
+    let pose = refine_lm_weighted(&data.object, &data.pixels, weighting, camera, start);
+    let inliers = data.inliers(&pose, threshold_px);
+    let all: Vec<usize> = (0..data.len()).collect();
+    let rmse_px = data.rmse(&pose, if inliers.is_empty() { &all } else { &inliers });
+    Ok(PnpSolution {
+        pose,
+        inliers,
+        rmse_px,
+    })
+}
+
 /// A first pose from 4 or more correspondences (pixels normalised to z = 1): EPnP from 5
 /// points on, P3P on triples of the first four points where EPnP cannot (4 points, planar).
 fn initial_pose(model: &[Vector3<f64>], normalised: &[Vector2<f64>]) -> Option<Pose> {

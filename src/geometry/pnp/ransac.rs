@@ -42,7 +42,6 @@ pub(crate) fn ransac(
 ) -> Result<(Pose, Vec<usize>), PnpError> {
     let n = data.len();
     let sample_size = params.sample_size.clamp(4, n);
-    let threshold = params.reprojection_threshold_px * params.reprojection_threshold_px;
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
     let mut best: Option<(Pose, Vec<usize>)> = None;
     let mut iterations = params.max_iterations;
@@ -55,9 +54,7 @@ pub(crate) fn ransac(
         let Some(pose) = initial_pose(&model, &normalised) else {
             continue;
         };
-        let inliers: Vec<usize> = (0..n)
-            .filter(|&i| data.squared_error(&pose, i) <= threshold)
-            .collect();
+        let inliers = data.inliers(&pose, params.reprojection_threshold_px);
         // As OpenCV: a hypothesis must explain at least its own sample to count.
         let best_count = best.as_ref().map_or(sample_size - 1, |b| b.1.len());
         if inliers.len() > best_count {

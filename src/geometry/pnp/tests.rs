@@ -239,3 +239,46 @@ fn points_behind_the_camera_never_give_a_pose_behind_it() {
         }
     }
 }
+
+#[test]
+fn weighted_refinement_counts_as_inliers_only_what_it_explains() {
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let camera = Intrinsics::linemod();
+    // 2 outliers 30-200 px off whose spread says so (sd 100 px), the rest 0.5 px off
+    let s = scene(&mut rng, 11, 0.5, 2);
+    let covariances: Vec<[f64; 3]> = (0..11)
+        .map(|i| {
+            if i < 2 {
+                [1e4, 0.0, 1e4]
+            } else {
+                [0.25, 0.0, 0.25]
+            }
+        })
+        .collect();
+    let weighting = Weighting::from_covariances(&covariances, 0.0, 1.0).unwrap();
+    let start = solve_pnp(&s.model, &s.pixels, &camera, &RansacParams::default())
+        .unwrap()
+        .pose;
+    let solution =
+        refine_pnp_weighted(&s.model, &s.pixels, &weighting, &camera, &start, 8.0).unwrap();
+    assert_eq!(solution.inliers, (2..11).collect::<Vec<_>>());
+    assert!(solution.rmse_px < 1.5, "{}", solution.rmse_px);
+    assert!(solution.pose.translation_error(&s.truth) < 5.0);
+    // nothing explained within 0.01 px: the RMSE is over every point
+    let none = refine_pnp_weighted(&s.model, &s.pixels, &weighting, &camera, &start, 0.01).unwrap();
+    assert!(
+        none.inliers.is_empty() && none.rmse_px > 10.0,
+        "{}",
+        none.rmse_px
+    );
+    // the correspondences are checked as every solver's are
+    let short = refine_pnp_weighted(
+        &s.model[..3],
+        &s.pixels[..3],
+        &weighting,
+        &camera,
+        &start,
+        8.0,
+    );
+    assert_eq!(short.unwrap_err(), PnpError::TooFewPoints(3));
+}
