@@ -119,6 +119,8 @@ fn fixture() -> &'static Fixture {
             s(&run),
             "--validation-images",
             "1",
+            "--crop",
+            "320x240",
             "--quiet",
         ]);
         Fixture {
@@ -427,6 +429,23 @@ fn bad_input_is_a_clear_error() {
         ],
         &["foreign.safetensors", "not a rope-gpu weights file"],
     );
+    // ... and a crop that is no size
+    for crop in ["320", "320x16", "wide x240"] {
+        fails_naming(
+            &[
+                "train",
+                "--data",
+                s(&f.data),
+                "--obj",
+                "1",
+                "--crop",
+                crop,
+                "--out",
+                s(&out),
+            ],
+            &["--crop", "is not WIDTHxHEIGHT"],
+        );
+    }
 
     // The tiny model's tensors under another config's name.
     let parsed = safetensors::SafeTensors::deserialize(&bytes).unwrap();

@@ -275,6 +275,8 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
         stop_after: None,
         workers: 2,
         progress: false,
+        // crops draw from each sample's RNG too, and resume the same
+        crop: Some([320, 240]),
     };
     let whole = temp("whole");
     let summary = train(&gpu, &opts(whole.clone())).unwrap();

@@ -71,9 +71,23 @@ pub struct TrainArgs {
     /// Data-loading threads.
     #[arg(long, default_value_t = 2)]
     pub workers: usize,
+    /// Train on random WIDTHxHEIGHT windows of the augmented images that
+    /// hold the object (ours, not the spec's, which trains on whole images):
+    /// the backbone and RPN cost grow with the image's area and the keypoint
+    /// heads' do not, so 320x240 windows of 640x480 images make a `cpu` step
+    /// about twice as fast with the object at the same size. Off by default.
+    #[arg(long, value_name = "WIDTHxHEIGHT", value_parser = parse_crop)]
+    pub crop: Option<[u32; 2]>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+fn parse_crop(text: &str) -> Result<[u32; 2], String> {
+    let bad = || format!("{text:?} is not WIDTHxHEIGHT in pixels, both at least 32 (e.g. 320x240)");
+    let (w, h) = text.split_once('x').ok_or_else(bad)?;
+    let side = |v: &str| v.trim().parse::<u32>().ok().filter(|&v| v >= 32);
+    Ok([side(w).ok_or_else(bad)?, side(h).ok_or_else(bad)?])
 }
 
 pub fn run(args: TrainArgs) -> Result<(), Box<dyn std::error::Error>> {
@@ -99,6 +113,7 @@ pub fn run(args: TrainArgs) -> Result<(), Box<dyn std::error::Error>> {
         stop_after: args.stop_after,
         workers: args.workers,
         progress: !args.quiet,
+        crop: args.crop,
     };
     let summary = train(&gpu, &opts)?;
     let show = |parts: &[(String, f32)]| {

@@ -14,6 +14,7 @@ use rayon::prelude::*;
 
 use super::augment::{augment, AugmentConfig};
 use super::bop::Split;
+use super::crop::crop_around_box;
 use super::error::{DataError, Result};
 use super::oba::{oba_copy, ObaConfig};
 use super::sample::Sample;
@@ -110,6 +111,9 @@ pub struct LoaderConfig {
     pub prefetch: usize,
     /// OBA; enabled doubles each batch: N clean samples, then their N OBA copies.
     pub oba: ObaConfig,
+    /// Width and height of a random window holding the object that each
+    /// sample is cut to before its OBA copy (None: whole images).
+    pub crop: Option<[u32; 2]>,
 }
 
 impl Default for LoaderConfig {
@@ -121,6 +125,7 @@ impl Default for LoaderConfig {
             workers: 2,
             prefetch: 2,
             oba: ObaConfig::default(),
+            crop: None,
         }
     }
 }
@@ -210,7 +215,10 @@ impl<S: SampleSource + 'static> Loader<S> {
                         .enumerate()
                         .map(|(i, &index)| {
                             let mut rng = keyed_rng(config.seed, epoch, (first + i) as u64);
-                            let clean = source.sample(index, &mut rng)?;
+                            let mut clean = source.sample(index, &mut rng)?;
+                            if let Some(size) = config.crop {
+                                clean = crop_around_box(clean, size, &mut rng);
+                            }
                             let copy = config
                                 .oba
                                 .enabled

@@ -62,6 +62,9 @@ pub struct TrainOptions {
     pub stop_after: Option<usize>,
     pub workers: usize,
     pub progress: bool,
+    /// Train on random windows of this width and height that hold the
+    /// object (None: whole images, as the spec).
+    pub crop: Option<[u32; 2]>,
 }
 
 /// What a run did.
@@ -154,6 +157,7 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
             } else {
                 ObaConfig::disabled()
             },
+            crop: opts.crop,
         },
     )?;
     let per_epoch = loader.batches_per_epoch();
@@ -198,6 +202,9 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         ("seed".to_string(), opts.seed.to_string()),
         ("data".to_string(), opts.data.display().to_string()),
     ]);
+    if let Some([w, h]) = opts.crop {
+        metadata.insert("crop".into(), format!("{w}x{h}"));
+    }
     object.to_metadata(&mut metadata);
 
     let bar = progress_bar(opts, start);

@@ -103,6 +103,28 @@ fn batches_are_doubled_and_independent_of_threads() {
 }
 
 #[test]
+fn crops_are_cut_before_the_oba_copies() {
+    let root = small_dataset();
+    let loader = Loader::new(
+        source(&root),
+        LoaderConfig {
+            batch_size: 3,
+            crop: Some([96, 80]),
+            ..LoaderConfig::default()
+        },
+    )
+    .unwrap();
+    for batch in loader.epoch(0).map(Result::unwrap) {
+        let n = batch.len() / 2;
+        for (clean, copy) in batch[..n].iter().zip(&batch[n..]) {
+            assert_eq!(clean.image.dimensions(), (96, 80));
+            assert_eq!(copy.image.dimensions(), (96, 80));
+            assert_eq!(clean.bbox, copy.bbox);
+        }
+    }
+}
+
+#[test]
 fn oba_off_means_no_copies() {
     let root = small_dataset();
     let config = LoaderConfig {

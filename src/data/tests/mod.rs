@@ -3,6 +3,7 @@
 mod augment;
 mod bop;
 mod builtin;
+mod crop;
 mod fuzz;
 mod loader;
 mod mesh;
