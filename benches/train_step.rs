@@ -1,4 +1,5 @@
-//! One training step of the whole model (N = 2 clean + 2 OBA images, 640x480)
+//! One training step of the whole model (N = 2 clean + 2 OBA images, 640x480,
+//! and the same cut to 320x240 crops as `train --crop` does)
 //! on the `cpu` config: time per step, the GEMM FLOPs it records (every
 //! convolution, transposed convolution and matmul, forward and both
 //! gradients) and the GFLOP/s they make. With ROPE_BENCH_FAITHFUL=1 it also
@@ -17,6 +18,7 @@ use rand_chacha::ChaCha8Rng;
 use rope_gpu::autograd::Adam;
 use rope_gpu::data::bop::{BopDataset, Filter};
 use rope_gpu::data::builtin::builtin;
+use rope_gpu::data::crop::crop_around_box;
 use rope_gpu::data::loader::{BopSource, SampleSource};
 use rope_gpu::data::oba::{oba_copy, ObaConfig};
 use rope_gpu::data::sample::Sample;
@@ -40,8 +42,8 @@ const GEMM_SHADERS: [&Shader; 5] = [
     &shaders::MATMUL_SUBGROUP,
 ];
 
-/// `clean` rendered samples followed by their OBA copies.
-fn batch(gpu: &Gpu, clean: usize) -> Vec<Sample> {
+/// `clean` rendered samples, cut to `crop` if given, followed by their OBA copies.
+fn batch(gpu: &Gpu, clean: usize, crop: Option<[u32; 2]>) -> Vec<Sample> {
     let object = builtin("elbow").unwrap();
     let dir = std::env::temp_dir().join(format!("rope-gpu-bench-step-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -65,7 +67,13 @@ fn batch(gpu: &Gpu, clean: usize) -> Vec<Sample> {
     let source = BopSource::new(split, BTreeMap::from([(1, landmarks)]), None, false).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let clean: Vec<Sample> = (0..clean)
-        .map(|i| source.sample(i, &mut rng).unwrap())
+        .map(|i| {
+            let sample = source.sample(i, &mut rng).unwrap();
+            match crop {
+                Some(size) => crop_around_box(sample, size, &mut rng),
+                None => sample,
+            }
+        })
         .collect();
     let copies: Vec<Sample> = clean
         .iter()
@@ -117,7 +125,7 @@ fn report(name: &str, gpu: &Gpu, model: &Rope, samples: &[Sample]) -> f64 {
 fn main() {
     let gpu = common::gpu();
     let mut c = Criterion::default().configure_from_args().sample_size(10);
-    let samples = batch(&gpu, 2);
+    let samples = batch(&gpu, 2, None);
     let model = Rope::new(&gpu, &RopeConfig::cpu(), 0).unwrap();
     report("cpu config", &gpu, &model, &samples);
     if std::env::var_os(PROFILE_ENV).is_some() {
@@ -153,8 +161,15 @@ fn main() {
             step(&model, &mut adam, &samples, seed)
         })
     });
+    let cropped = batch(&gpu, 2, Some([320, 240]));
+    c.bench_function("train_step/cpu/2+2 cropped to 320x240", |b| {
+        b.iter(|| {
+            seed += 1;
+            step(&model, &mut adam, &cropped, seed)
+        })
+    });
     if std::env::var("ROPE_BENCH_FAITHFUL").is_ok() {
-        let samples = batch(&gpu, 1);
+        let samples = batch(&gpu, 1, None);
         let model = Rope::new(&gpu, &RopeConfig::faithful(), 0).unwrap();
         report("faithful config", &gpu, &model, &samples);
     }
