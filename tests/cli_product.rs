@@ -415,22 +415,7 @@ fn bad_input_is_a_clear_error() {
         &["foreign.safetensors", "not a rope-gpu weights file"],
     );
     // ... nor a config to train as
-    fails_naming(
-        &[
-            "train",
-            "--data",
-            s(&f.data),
-            "--obj",
-            "1",
-            "--config",
-            s(&foreign),
-            "--out",
-            s(&out),
-        ],
-        &["foreign.safetensors", "not a rope-gpu weights file"],
-    );
-    // ... and a crop that is no size
-    for crop in ["320", "320x16", "wide x240"] {
+    let train_fails = |flag: &str, value: &str, needles: &[&str]| {
         fails_naming(
             &[
                 "train",
@@ -438,13 +423,26 @@ fn bad_input_is_a_clear_error() {
                 s(&f.data),
                 "--obj",
                 "1",
-                "--crop",
-                crop,
+                flag,
+                value,
                 "--out",
                 s(&out),
             ],
-            &["--crop", "is not WIDTHxHEIGHT"],
-        );
+            needles,
+        )
+    };
+    train_fails(
+        "--config",
+        s(&foreign),
+        &["foreign.safetensors", "not a rope-gpu weights file"],
+    );
+    // ... and a crop that is no size
+    for (crop, problem) in [
+        ("320", "no 'x' between the width and the height"),
+        ("320x0", "the height must be at least 1 pixel"),
+        ("wide x240", "the width 'wide' is not a whole number"),
+    ] {
+        train_fails("--crop", crop, &["--crop", problem]);
     }
 
     // The tiny model's tensors under another config's name.

@@ -293,6 +293,21 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     .unwrap();
     assert_eq!(stopped.steps, 3);
     assert!(!parts.join(WEIGHTS_FILE).exists());
+    let other_crop = train(
+        &gpu,
+        &TrainOptions {
+            resume: true,
+            crop: None,
+            ..opts(parts.clone())
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        other_crop.contains("checkpoint.safetensors")
+            && other_crop.contains("trained on --crop 320x240, resumed with whole images"),
+        "{other_crop}"
+    );
     train(
         &gpu,
         &TrainOptions {

@@ -73,9 +73,9 @@ pub struct TrainArgs {
     pub workers: usize,
     /// Train on random WIDTHxHEIGHT windows of the augmented images that
     /// hold the object (ours, not the spec's, which trains on whole images):
-    /// the backbone and RPN cost grow with the image's area and the keypoint
-    /// heads' do not, so 320x240 windows of 640x480 images make a `cpu` step
-    /// about twice as fast with the object at the same size. Off by default.
+    /// 320x240 windows of 640x480 images make a `cpu` step about twice as
+    /// fast, with the object at the same size. Inference still takes whole
+    /// images. Off by default.
     #[arg(long, value_name = "WIDTHxHEIGHT", value_parser = parse_crop)]
     pub crop: Option<[u32; 2]>,
     /// No progress bar.
@@ -84,10 +84,18 @@ pub struct TrainArgs {
 }
 
 fn parse_crop(text: &str) -> Result<[u32; 2], String> {
-    let bad = || format!("{text:?} is not WIDTHxHEIGHT in pixels, both at least 32 (e.g. 320x240)");
-    let (w, h) = text.split_once('x').ok_or_else(bad)?;
-    let side = |v: &str| v.trim().parse::<u32>().ok().filter(|&v| v >= 32);
-    Ok([side(w).ok_or_else(bad)?, side(h).ok_or_else(bad)?])
+    let (w, h) = text
+        .split_once('x')
+        .ok_or("no 'x' between the width and the height (e.g. 320x240)")?;
+    let side = |name: &str, v: &str| match v.trim().parse::<u32>() {
+        Ok(0) => Err(format!("the {name} must be at least 1 pixel")),
+        Ok(v) => Ok(v),
+        Err(_) => Err(format!(
+            "the {name} '{}' is not a whole number of pixels",
+            v.trim()
+        )),
+    };
+    Ok([side("width", w)?, side("height", h)?])
 }
 
 pub fn run(args: TrainArgs) -> Result<(), Box<dyn std::error::Error>> {

@@ -88,7 +88,7 @@ pub fn augment(sample: Sample, config: &AugmentConfig, rng: &mut impl Rng) -> Sa
         let m = config.margin;
         let tx = draw_or_zero(rng, [m - x1, w as f64 - 1.0 - m - x2]);
         let ty = draw_or_zero(rng, [m - y1, h as f64 - 1.0 - m - y2]);
-        warp = compose(&[[1.0, 0.0, tx], [0.0, 1.0, ty]], &warp);
+        warp = compose(&translation([tx, ty]), &warp);
     }
     let landmarks_2d = warp_points(&warp, &sample.landmarks_2d);
     let inside = |points: &[[f64; 2]]| points.iter().filter(|&&p| inside_image(p, w, h)).count();
@@ -169,6 +169,11 @@ fn about(centre: [f64; 2], l: [[f64; 2]; 2]) -> Affine {
         [l[0][0], l[0][1], cx - l[0][0] * cx - l[0][1] * cy],
         [l[1][0], l[1][1], cy - l[1][0] * cx - l[1][1] * cy],
     ]
+}
+
+/// Moves every point by `[tx, ty]`.
+pub fn translation([tx, ty]: [f64; 2]) -> Affine {
+    [[1.0, 0.0, tx], [0.0, 1.0, ty]]
 }
 
 fn scaling(centre: [f64; 2], s: f64) -> Affine {

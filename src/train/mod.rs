@@ -88,6 +88,29 @@ pub const WEIGHTS_FILE: &str = "weights.safetensors";
 /// The log of every step.
 pub const LOG_FILE: &str = "train_log.jsonl";
 
+/// The metadata key of a run's `--crop`, absent for whole images.
+const CROP_KEY: &str = "crop";
+
+fn crop_text([w, h]: [u32; 2]) -> String {
+    format!("{w}x{h}")
+}
+
+/// A resumed run must cut its images as the checkpoint's run did, or its
+/// batches would not be the ones an uninterrupted run makes.
+fn same_crop(saved: Option<&String>, crop: Option<[u32; 2]>, path: &Path) -> Result<()> {
+    let asked = crop.map(crop_text);
+    if saved == asked.as_ref() {
+        return Ok(());
+    }
+    let show = |c: Option<&String>| c.map_or("whole images".to_string(), |c| format!("--crop {c}"));
+    Err(Error::Training(format!(
+        "{}: the run trained on {}, resumed with {}",
+        path.display(),
+        show(saved),
+        show(asked.as_ref())
+    )))
+}
+
 /// Milestones of the faithful schedule (epochs 60, 120, 170 of 200) as
 /// fractions of the run.
 const MILESTONES: [f64; 3] = [0.3, 0.6, 0.85];
@@ -171,7 +194,8 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
     let mut adam = Adam::new(AdamConfig::default());
     let mut pretrained = None;
     let (model, start) = if opts.resume && checkpoint_path.exists() {
-        let (model, step, _) = load_checkpoint(gpu, &checkpoint_path, &mut adam)?;
+        let (model, step, metadata) = load_checkpoint(gpu, &checkpoint_path, &mut adam)?;
+        same_crop(metadata.get(CROP_KEY), opts.crop, &checkpoint_path)?;
         (same_config(model, opts, &checkpoint_path)?, step)
     } else if let Some(path) = &opts.init_weights {
         // weights to start from need only the same architecture: they go on
@@ -202,8 +226,8 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         ("seed".to_string(), opts.seed.to_string()),
         ("data".to_string(), opts.data.display().to_string()),
     ]);
-    if let Some([w, h]) = opts.crop {
-        metadata.insert("crop".into(), format!("{w}x{h}"));
+    if let Some(crop) = opts.crop {
+        metadata.insert(CROP_KEY.into(), crop_text(crop));
     }
     object.to_metadata(&mut metadata);
 

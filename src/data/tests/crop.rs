@@ -56,10 +56,25 @@ fn a_window_holds_the_box_and_moves_everything_with_it() {
     }
     // the box is 71 x 80 px, so 27 x 2 windows hold it; the draws spread over them
     assert!(starts.len() > 15, "{starts:?}");
-    assert_eq!(
-        crop_around_box(whole.clone(), [97, 81], &mut rng(3)),
-        crop_around_box(whole, [97, 81], &mut rng(3))
-    );
+}
+
+#[test]
+fn boxes_on_the_image_border_keep_the_window_inside() {
+    let (w, h) = (160, 120);
+    let far = sample(w, h, vec![[130.0, 100.0], [170.0, 130.0]]);
+    let near = sample(w, h, vec![[-5.0, -9.0], [20.0, 12.0]]);
+    for seed in 0..20 {
+        for (s, start) in [(&far, [w - 64, h - 48]), (&near, [0, 0])] {
+            let out = crop_around_box(s.clone(), [64, 48], &mut rng(seed));
+            assert_eq!(out.image.dimensions(), (64, 48));
+            // the boxes (x 115..=159, y 85..=119; x 0..=35, y 0..=27) fit
+            // only in the windows at the image's corners
+            let [x0, y0] = offset(s, &out);
+            assert_eq!([x0, y0], start.map(f64::from), "seed {seed}");
+            let [x1, y1, x2, y2] = s.bbox;
+            assert_eq!(out.bbox, [x1 - x0, y1 - y0, x2 - x0, y2 - y0]);
+        }
+    }
 }
 
 #[test]

@@ -118,8 +118,19 @@ fn crops_are_cut_before_the_oba_copies() {
         let n = batch.len() / 2;
         for (clean, copy) in batch[..n].iter().zip(&batch[n..]) {
             assert_eq!(clean.image.dimensions(), (96, 80));
-            assert_eq!(copy.image.dimensions(), (96, 80));
-            assert_eq!(clean.bbox, copy.bbox);
+            // the copy blacks out what lies outside the cut image's box
+            let [x1, y1, x2, y2] = clean.bbox.map(|v| v as u32);
+            let inside = |x, y| (x1..=x2).contains(&x) && (y1..=y2).contains(&y);
+            let (mut kept, mut outside) = (0, 0);
+            for (x, y, p) in copy.image.enumerate_pixels() {
+                if !inside(x, y) {
+                    assert_eq!(p.0, [0; 3], "({x}, {y}) outside {:?}", clean.bbox);
+                    outside += 1;
+                } else if p == clean.image.get_pixel(x, y) {
+                    kept += 1;
+                }
+            }
+            assert!(kept > 0 && outside > 0, "{kept} kept, {outside} outside");
         }
     }
 }
