@@ -277,6 +277,7 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
         progress: false,
         // crops draw from each sample's RNG too, and resume the same
         crop: Some([320, 240]),
+        frozen_batch_norm: false,
     };
     let whole = temp("whole");
     let summary = train(&gpu, &opts(whole.clone())).unwrap();
@@ -305,8 +306,22 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     .to_string();
     assert!(
         other_crop.contains("checkpoint.safetensors")
-            && other_crop.contains("trained on --crop 320x240, resumed with whole images"),
+            && other_crop.contains("trained with crop 320x240, resumed with whole images"),
         "{other_crop}"
+    );
+    let other_norm = train(
+        &gpu,
+        &TrainOptions {
+            resume: true,
+            frozen_batch_norm: true,
+            ..opts(parts.clone())
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        other_norm.contains("trained with batch statistics, resumed with batch_norm frozen"),
+        "{other_norm}"
     );
     train(
         &gpu,
@@ -368,6 +383,27 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     for (name, _) in initial.parameters() {
         assert_eq!(bits(&c[&name].1), bits(&a[&name].1), "{name}");
     }
+    let running: Vec<&String> = a.keys().filter(|n| n.contains(".running_")).collect();
+    assert!(running.iter().any(|n| bits(&c[*n].1) != bits(&a[*n].1)));
+    // ... with frozen batch norm its running statistics stay as well, while
+    // its scales and shifts train
+    let frozen = temp("frozen");
+    let run = TrainOptions {
+        init_weights: Some(weights.clone()),
+        steps: 1,
+        frozen_batch_norm: true,
+        ..opts(frozen.clone())
+    };
+    train(&gpu, &run).unwrap();
+    let f = tensors(&frozen.join(WEIGHTS_FILE));
+    for name in &running {
+        assert_eq!(bits(&f[*name].1), bits(&a[*name].1), "{name}");
+    }
+    let scale_of = |n: &String| n.replace("running_mean", "weight");
+    assert!(running
+        .iter()
+        .filter(|n| n.ends_with("running_mean"))
+        .any(|n| bits(&f[&scale_of(n)].1) != bits(&a[&scale_of(n)].1)));
     // ... also at another input scale and sampling (no parameter depends on
     // them), and the new run's weights then carry the run's config
     let mut rescaled = RopeConfig {

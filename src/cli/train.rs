@@ -78,6 +78,12 @@ pub struct TrainArgs {
     /// images. Off by default.
     #[arg(long, value_name = "WIDTHxHEIGHT", value_parser = parse_crop)]
     pub crop: Option<[u32; 2]>,
+    /// Train with the backbone's batch norm on its running statistics, kept
+    /// as they are, as at test time (ours; the spec's uses the batch's). Use
+    /// it with --crop, whose windows' statistics are not a whole image's, and
+    /// to fine-tune trained weights.
+    #[arg(long)]
+    pub frozen_batch_norm: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -122,6 +128,7 @@ pub fn run(args: TrainArgs) -> Result<(), Box<dyn std::error::Error>> {
         workers: args.workers,
         progress: !args.quiet,
         crop: args.crop,
+        frozen_batch_norm: args.frozen_batch_norm,
     };
     let summary = train(&gpu, &opts)?;
     let show = |parts: &[(String, f32)]| {

@@ -89,7 +89,8 @@ impl Rope {
         rng: &mut impl Rng,
     ) -> Result<Losses> {
         let gpu = input.pixels.gpu();
-        let features = self.features(&Var::constant(input.pixels.clone()), true)?;
+        let batch_statistics = !self.frozen_batch_norm;
+        let features = self.features(&Var::constant(input.pixels.clone()), batch_statistics)?;
         let [n, _, h, w] = features.value().dims4("rope_losses")?;
         let rpn = self.rpn_pass(&features, input, true)?;
         let (a, anchors) = (rpn.anchors_per_location(), &rpn.anchors);

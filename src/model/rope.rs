@@ -40,6 +40,11 @@ pub const KEYPOINT_POOL: RoiAlignSpec = RoiAlignSpec {
 
 pub struct Rope {
     pub config: RopeConfig,
+    /// Whether the losses run the backbone's batch norm on its running
+    /// statistics, left as they are, as at test time (ours; the spec trains
+    /// on the batch's): what training crops need, whose statistics are not a
+    /// whole image's. Its scales and shifts still train.
+    pub frozen_batch_norm: bool,
     pub(crate) gpu: Gpu,
     pub(crate) backbone: Hrnet,
     pub(crate) rpn: RpnHead,
@@ -72,6 +77,7 @@ impl Rope {
             .collect::<Result<Vec<_>>>()?;
         Ok(Rope {
             config: config.clone(),
+            frozen_batch_norm: false,
             gpu: gpu.clone(),
             backbone,
             rpn,

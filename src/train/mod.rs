@@ -65,6 +65,9 @@ pub struct TrainOptions {
     /// Train on random windows of this width and height that hold the
     /// object (None: whole images, as the spec).
     pub crop: Option<[u32; 2]>,
+    /// Train with the backbone's batch norm on its running statistics
+    /// ([`Rope::frozen_batch_norm`]; false: the batch's, as the spec).
+    pub frozen_batch_norm: bool,
 }
 
 /// What a run did.
@@ -88,27 +91,39 @@ pub const WEIGHTS_FILE: &str = "weights.safetensors";
 /// The log of every step.
 pub const LOG_FILE: &str = "train_log.jsonl";
 
-/// The metadata key of a run's `--crop`, absent for whole images.
-const CROP_KEY: &str = "crop";
-
-fn crop_text([w, h]: [u32; 2]) -> String {
-    format!("{w}x{h}")
+/// A run's data and batch-norm settings: metadata key, value, and what the
+/// spec does instead, where the key is absent.
+fn run_settings(opts: &TrainOptions) -> [(&'static str, Option<String>, &'static str); 2] {
+    [
+        (
+            "crop",
+            opts.crop.map(|[w, h]| format!("{w}x{h}")),
+            "whole images",
+        ),
+        (
+            "batch_norm",
+            opts.frozen_batch_norm.then(|| "frozen".to_string()),
+            "batch statistics",
+        ),
+    ]
 }
 
-/// A resumed run must cut its images as the checkpoint's run did, or its
-/// batches would not be the ones an uninterrupted run makes.
-fn same_crop(saved: Option<&String>, crop: Option<[u32; 2]>, path: &Path) -> Result<()> {
-    let asked = crop.map(crop_text);
-    if saved == asked.as_ref() {
-        return Ok(());
+/// A resumed run must cut its images and normalise as the checkpoint's run
+/// did, or its steps would not be the ones an uninterrupted run takes.
+fn same_settings(saved: &BTreeMap<String, String>, opts: &TrainOptions, path: &Path) -> Result<()> {
+    for (key, asked, spec) in run_settings(opts) {
+        let before = saved.get(key);
+        if before != asked.as_ref() {
+            let show = |v: Option<&String>| v.map_or(spec.to_string(), |v| format!("{key} {v}"));
+            return Err(Error::Training(format!(
+                "{}: the run trained with {}, resumed with {}",
+                path.display(),
+                show(before),
+                show(asked.as_ref())
+            )));
+        }
     }
-    let show = |c: Option<&String>| c.map_or("whole images".to_string(), |c| format!("--crop {c}"));
-    Err(Error::Training(format!(
-        "{}: the run trained on {}, resumed with {}",
-        path.display(),
-        show(saved),
-        show(asked.as_ref())
-    )))
+    Ok(())
 }
 
 /// Milestones of the faithful schedule (epochs 60, 120, 170 of 200) as
@@ -193,9 +208,9 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
     let checkpoint_path = opts.out.join(CHECKPOINT_FILE);
     let mut adam = Adam::new(AdamConfig::default());
     let mut pretrained = None;
-    let (model, start) = if opts.resume && checkpoint_path.exists() {
+    let (mut model, start) = if opts.resume && checkpoint_path.exists() {
         let (model, step, metadata) = load_checkpoint(gpu, &checkpoint_path, &mut adam)?;
-        same_crop(metadata.get(CROP_KEY), opts.crop, &checkpoint_path)?;
+        same_settings(&metadata, opts, &checkpoint_path)?;
         (same_config(model, opts, &checkpoint_path)?, step)
     } else if let Some(path) = &opts.init_weights {
         // weights to start from need only the same architecture: they go on
@@ -219,6 +234,7 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         }
         (model, 0)
     };
+    model.frozen_batch_norm = opts.frozen_batch_norm;
     let params: Vec<_> = model.parameters().into_iter().map(|(_, v)| v).collect();
     adam.init_state(&params)?;
     let mut log = open_log(&opts.out.join(LOG_FILE), start)?;
@@ -226,8 +242,8 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         ("seed".to_string(), opts.seed.to_string()),
         ("data".to_string(), opts.data.display().to_string()),
     ]);
-    if let Some(crop) = opts.crop {
-        metadata.insert(CROP_KEY.into(), crop_text(crop));
+    for (key, value, _) in run_settings(opts) {
+        metadata.extend(value.map(|v| (key.to_string(), v)));
     }
     object.to_metadata(&mut metadata);
 
