@@ -396,6 +396,12 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     };
     train(&gpu, &run).unwrap();
     let f = tensors(&frozen.join(WEIGHTS_FILE));
+    let fresh = TrainOptions {
+        frozen_batch_norm: true,
+        ..opts(temp("fresh-frozen"))
+    };
+    let e = train(&gpu, &fresh).unwrap_err().to_string();
+    assert!(e.contains("needs trained running statistics"), "{e}");
     for name in &running {
         assert_eq!(bits(&f[*name].1), bits(&a[*name].1), "{name}");
     }

@@ -81,7 +81,8 @@ pub struct TrainArgs {
     /// Train with the backbone's batch norm on its running statistics, kept
     /// as they are, as at test time (ours; the spec's uses the batch's). Use
     /// it with --crop, whose windows' statistics are not a whole image's, and
-    /// to fine-tune trained weights.
+    /// to fine-tune trained weights; it needs --init-weights or
+    /// --pretrained-backbone (a fresh network's statistics normalise nothing).
     #[arg(long)]
     pub frozen_batch_norm: bool,
     /// No progress bar.

@@ -228,6 +228,14 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         model.config = model.config.with_settings_of(&opts.config);
         (same_config(model, opts, path)?, 0)
     } else {
+        if opts.frozen_batch_norm && opts.pretrained_backbone.is_none() {
+            // a fresh network's running statistics (0 and 1) normalise nothing
+            return Err(Error::Training(
+                "--frozen-batch-norm needs trained running statistics: start from \
+                 --init-weights or --pretrained-backbone"
+                    .into(),
+            ));
+        }
         let model = Rope::new(gpu, &opts.config, opts.seed)?;
         if let Some(path) = &opts.pretrained_backbone {
             pretrained = Some(load_backbone(&model, path)?);
