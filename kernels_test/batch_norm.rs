@@ -132,52 +132,63 @@ fn batch_norm_training_matches_reference_and_updates_running_stats() {
 fn batch_norm_evaluation_uses_running_stats() {
     let gpu = gpu();
     let mut r = rng(41);
-    let s = [2, 3, 4, 5];
-    let n: usize = s.iter().product();
-    let (x, gamma, beta, rm, g) = (
-        random(&mut r, n),
-        random(&mut r, 3),
-        random(&mut r, 3),
-        random(&mut r, 3),
-        random(&mut r, n),
-    );
-    let rv: Vec<f64> = random(&mut r, 3).iter().map(|v| v.abs() + 0.2).collect();
-    let state = BatchNormState {
-        running_mean: upload(&gpu, &rm, &[3]),
-        running_var: upload(&gpu, &rv, &[3]),
-        momentum: 0.1,
-        eps: EPS as f32,
-    };
-    let (vx, vg, vb) = (
-        Var::param(upload(&gpu, &x, &s)),
-        Var::param(upload(&gpu, &gamma, &[3])),
-        Var::param(upload(&gpu, &beta, &[3])),
-    );
-    let y = vx.batch_norm(&vg, &vb, &state, false).unwrap();
-    let f = |x: &[f64], gm: &[f64]| normalize_ref(x, s, gm, &beta, &rm, &rv);
-    assert_close(
-        "batch_norm eval",
-        &download(y.value()),
-        &f(&x, &gamma),
-        1e-5,
-    );
-    assert_close(
-        "running stats untouched",
-        &download(&state.running_mean),
-        &rm,
-        0.0,
-    );
-    y.backward_with(upload(&gpu, &g, &s)).unwrap();
-    assert_close(
-        "eval dx",
-        &download(vx.grad().as_ref().unwrap()),
-        &numeric_vjp(&|x| f(x, &gamma), &x, &g),
-        1e-5,
-    );
-    assert_close(
-        "eval dgamma",
-        &download(vg.grad().as_ref().unwrap()),
-        &numeric_vjp(&|gm| f(&x, gm), &gamma, &g),
-        1e-5,
-    );
+    // H * W = 21 takes the scalar entry points, 20 the vec4 ones
+    for s in [[2, 3, 4, 5], [3, 3, 3, 7]] {
+        let n: usize = s.iter().product();
+        let (x, gamma, beta, rm, g) = (
+            random(&mut r, n),
+            random(&mut r, 3),
+            random(&mut r, 3),
+            random(&mut r, 3),
+            random(&mut r, n),
+        );
+        let rv: Vec<f64> = random(&mut r, 3).iter().map(|v| v.abs() + 0.2).collect();
+        let state = BatchNormState {
+            running_mean: upload(&gpu, &rm, &[3]),
+            running_var: upload(&gpu, &rv, &[3]),
+            momentum: 0.1,
+            eps: EPS as f32,
+        };
+        let (vx, vg, vb) = (
+            Var::param(upload(&gpu, &x, &s)),
+            Var::param(upload(&gpu, &gamma, &[3])),
+            Var::param(upload(&gpu, &beta, &[3])),
+        );
+        let y = vx.batch_norm(&vg, &vb, &state, false).unwrap();
+        let f = |x: &[f64], gm: &[f64], bt: &[f64]| normalize_ref(x, s, gm, bt, &rm, &rv);
+        let at = |what: &str| format!("{what} {s:?}");
+        assert_close(
+            &at("batch_norm eval"),
+            &download(y.value()),
+            &f(&x, &gamma, &beta),
+            1e-5,
+        );
+        for (name, stat, saved) in [
+            ("running mean untouched", &state.running_mean, &rm),
+            ("running var untouched", &state.running_var, &rv),
+        ] {
+            // what the upload stored, to the bit
+            let stored: Vec<f64> = saved.iter().map(|&v| v as f32 as f64).collect();
+            assert_close(&at(name), &download(stat), &stored, 0.0);
+        }
+        y.backward_with(upload(&gpu, &g, &s)).unwrap();
+        assert_close(
+            &at("eval dx"),
+            &download(vx.grad().as_ref().unwrap()),
+            &numeric_vjp(&|x| f(x, &gamma, &beta), &x, &g),
+            1e-5,
+        );
+        assert_close(
+            &at("eval dgamma"),
+            &download(vg.grad().as_ref().unwrap()),
+            &numeric_vjp(&|gm| f(&x, gm, &beta), &gamma, &g),
+            1e-5,
+        );
+        assert_close(
+            &at("eval dbeta"),
+            &download(vb.grad().as_ref().unwrap()),
+            &numeric_vjp(&|bt| f(&x, &gamma, bt), &beta, &g),
+            1e-5,
+        );
+    }
 }

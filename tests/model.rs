@@ -228,7 +228,13 @@ fn saved_and_loaded_models_give_identical_outputs() {
     );
 }
 
+/// Six rendered training images, made once for the tests that train.
 fn dataset() -> PathBuf {
+    static DATA: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    DATA.get_or_init(render_dataset).clone()
+}
+
+fn render_dataset() -> PathBuf {
     let gpu = Gpu::shared().unwrap();
     let object = builtin("elbow").unwrap();
     let out = temp("data");
@@ -248,16 +254,10 @@ fn dataset() -> PathBuf {
     out
 }
 
-fn tensors(path: &std::path::Path) -> BTreeMap<String, (Vec<usize>, Vec<f32>)> {
-    nn::load(path).unwrap().tensors
-}
-
-#[test]
-fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
-    let data = dataset();
-    let gpu = Gpu::shared().unwrap();
-    let opts = |out: PathBuf| TrainOptions {
-        data: data.clone(),
+/// 6 steps of the tiny config on [`dataset`], as the spec trains, into `out`.
+fn tiny_run(out: PathBuf) -> TrainOptions {
+    TrainOptions {
+        data: dataset(),
         split: "train".into(),
         obj_id: 1,
         config: RopeConfig::tiny(),
@@ -275,9 +275,22 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
         stop_after: None,
         workers: 2,
         progress: false,
+        crop: None,
+        frozen_batch_norm: false,
+    }
+}
+
+fn tensors(path: &std::path::Path) -> BTreeMap<String, (Vec<usize>, Vec<f32>)> {
+    nn::load(path).unwrap().tensors
+}
+
+#[test]
+fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
+    let gpu = Gpu::shared().unwrap();
+    let opts = |out: PathBuf| TrainOptions {
         // crops draw from each sample's RNG too, and resume the same
         crop: Some([320, 240]),
-        frozen_batch_norm: false,
+        ..tiny_run(out)
     };
     let whole = temp("whole");
     let summary = train(&gpu, &opts(whole.clone())).unwrap();
@@ -306,7 +319,7 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     .to_string();
     assert!(
         other_crop.contains("checkpoint.safetensors")
-            && other_crop.contains("trained with crop 320x240, resumed with whole images"),
+            && other_crop.contains("trained with --crop 320x240, resumed with whole images"),
         "{other_crop}"
     );
     let other_norm = train(
@@ -320,7 +333,7 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     .unwrap_err()
     .to_string();
     assert!(
-        other_norm.contains("trained with batch statistics, resumed with batch_norm frozen"),
+        other_norm.contains("trained with batch statistics, resumed with --frozen-batch-norm"),
         "{other_norm}"
     );
     train(
@@ -383,33 +396,6 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     for (name, _) in initial.parameters() {
         assert_eq!(bits(&c[&name].1), bits(&a[&name].1), "{name}");
     }
-    let running: Vec<&String> = a.keys().filter(|n| n.contains(".running_")).collect();
-    assert!(running.iter().any(|n| bits(&c[*n].1) != bits(&a[*n].1)));
-    // ... with frozen batch norm its running statistics stay as well, while
-    // its scales and shifts train
-    let frozen = temp("frozen");
-    let run = TrainOptions {
-        init_weights: Some(weights.clone()),
-        steps: 1,
-        frozen_batch_norm: true,
-        ..opts(frozen.clone())
-    };
-    train(&gpu, &run).unwrap();
-    let f = tensors(&frozen.join(WEIGHTS_FILE));
-    let fresh = TrainOptions {
-        frozen_batch_norm: true,
-        ..opts(temp("fresh-frozen"))
-    };
-    let e = train(&gpu, &fresh).unwrap_err().to_string();
-    assert!(e.contains("needs trained running statistics"), "{e}");
-    for name in &running {
-        assert_eq!(bits(&f[*name].1), bits(&a[*name].1), "{name}");
-    }
-    let scale_of = |n: &String| n.replace("running_mean", "weight");
-    assert!(running
-        .iter()
-        .filter(|n| n.ends_with("running_mean"))
-        .any(|n| bits(&f[&scale_of(n)].1) != bits(&a[&scale_of(n)].1)));
     // ... also at another input scale and sampling (no parameter depends on
     // them), and the new run's weights then carry the run's config
     let mut rescaled = RopeConfig {
@@ -521,4 +507,102 @@ fn shipped_weights_are_cpu_models_of_their_built_in_objects() {
         shipped.push(name);
     }
     assert_eq!(shipped, ["elbow", "mug"]);
+}
+
+#[test]
+fn frozen_batch_norm_keeps_the_running_statistics_and_resumes_so() {
+    let gpu = Gpu::shared().unwrap();
+    let opts = |out: PathBuf| TrainOptions {
+        steps: 4,
+        seed: 5,
+        ..tiny_run(out)
+    };
+    let refused = temp("fresh-frozen");
+    let fresh = TrainOptions {
+        frozen_batch_norm: true,
+        ..opts(refused.clone())
+    };
+    let e = train(&gpu, &fresh).unwrap_err().to_string();
+    assert!(e.contains("needs trained running statistics"), "{e}");
+    assert!(!refused.exists(), "a refused run made its folder");
+
+    // trained statistics to start from: 2 steps on the batch's
+    let start = temp("frozen-start");
+    train(
+        &gpu,
+        &TrainOptions {
+            steps: 2,
+            ..opts(start.clone())
+        },
+    )
+    .unwrap();
+    let weights = start.join(WEIGHTS_FILE);
+    let frozen = |out: PathBuf| TrainOptions {
+        init_weights: Some(weights.clone()),
+        frozen_batch_norm: true,
+        ..opts(out)
+    };
+    let whole = temp("frozen-whole");
+    let summary = train(&gpu, &frozen(whole.clone())).unwrap();
+    let batch = train(
+        &gpu,
+        &TrainOptions {
+            init_weights: Some(weights.clone()),
+            steps: 1,
+            ..opts(temp("batch-statistics"))
+        },
+    )
+    .unwrap();
+    assert_ne!(
+        summary.first, batch.first,
+        "the same losses on frozen statistics"
+    );
+
+    let (s, f) = (
+        tensors(&weights),
+        nn::load(&whole.join(WEIGHTS_FILE)).unwrap(),
+    );
+    assert_eq!(f.metadata["batch_norm"], "frozen");
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let means: Vec<&String> = s.keys().filter(|n| n.ends_with(".running_mean")).collect();
+    assert!(!means.is_empty());
+    let moved = |part: &str| {
+        means.iter().any(|n| {
+            let name = n.replace("running_mean", part);
+            bits(&f.tensors[&name].1) != bits(&s[&name].1)
+        })
+    };
+    for part in ["running_mean", "running_var"] {
+        assert!(!moved(part), "{part} moved");
+    }
+    for part in ["weight", "bias"] {
+        assert!(moved(part), "no batch-norm {part} trained");
+    }
+
+    // stopped and resumed, only as it trained, and then as if uninterrupted
+    let parts = temp("frozen-parts");
+    let stop = TrainOptions {
+        stop_after: Some(2),
+        ..frozen(parts.clone())
+    };
+    train(&gpu, &stop).unwrap();
+    let unfrozen = TrainOptions {
+        resume: true,
+        frozen_batch_norm: false,
+        ..frozen(parts.clone())
+    };
+    let e = train(&gpu, &unfrozen).unwrap_err().to_string();
+    assert!(
+        e.contains("trained with --frozen-batch-norm, resumed with batch statistics"),
+        "{e}"
+    );
+    let resumed = TrainOptions {
+        resume: true,
+        ..frozen(parts.clone())
+    };
+    train(&gpu, &resumed).unwrap();
+    let p = tensors(&parts.join(WEIGHTS_FILE));
+    for (name, (_, values)) in &f.tensors {
+        assert_eq!(bits(&p[name].1), bits(values), "{name}");
+    }
 }

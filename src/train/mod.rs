@@ -91,35 +91,47 @@ pub const WEIGHTS_FILE: &str = "weights.safetensors";
 /// The log of every step.
 pub const LOG_FILE: &str = "train_log.jsonl";
 
-/// A run's data and batch-norm settings: metadata key, value, and what the
-/// spec does instead, where the key is absent.
-fn run_settings(opts: &TrainOptions) -> [(&'static str, Option<String>, &'static str); 2] {
+/// One of a run's data and batch-norm settings, as its metadata keeps it.
+struct RunSetting {
+    key: &'static str,
+    /// None where the run does as the spec.
+    value: Option<String>,
+    /// The command line that asks for a value.
+    flag: fn(&str) -> String,
+    /// What the spec does instead.
+    spec: &'static str,
+}
+
+fn run_settings(opts: &TrainOptions) -> [RunSetting; 2] {
     [
-        (
-            "crop",
-            opts.crop.map(|[w, h]| format!("{w}x{h}")),
-            "whole images",
-        ),
-        (
-            "batch_norm",
-            opts.frozen_batch_norm.then(|| "frozen".to_string()),
-            "batch statistics",
-        ),
+        RunSetting {
+            key: "crop",
+            value: opts.crop.map(|[w, h]| format!("{w}x{h}")),
+            flag: |v| format!("--crop {v}"),
+            spec: "whole images",
+        },
+        RunSetting {
+            key: "batch_norm",
+            value: opts.frozen_batch_norm.then(|| "frozen".to_string()),
+            flag: |_| "--frozen-batch-norm".to_string(),
+            spec: "batch statistics",
+        },
     ]
 }
 
 /// A resumed run must cut its images and normalise as the checkpoint's run
 /// did, or its steps would not be the ones an uninterrupted run takes.
 fn same_settings(saved: &BTreeMap<String, String>, opts: &TrainOptions, path: &Path) -> Result<()> {
-    for (key, asked, spec) in run_settings(opts) {
-        let before = saved.get(key);
-        if before != asked.as_ref() {
-            let show = |v: Option<&String>| v.map_or(spec.to_string(), |v| format!("{key} {v}"));
+    for setting in run_settings(opts) {
+        let before = saved.get(setting.key);
+        if before != setting.value.as_ref() {
+            let show =
+                |v: Option<&String>| v.map_or(setting.spec.to_string(), |v| (setting.flag)(v));
             return Err(Error::Training(format!(
                 "{}: the run trained with {}, resumed with {}",
                 path.display(),
                 show(before),
-                show(asked.as_ref())
+                show(setting.value.as_ref())
             )));
         }
     }
@@ -158,6 +170,17 @@ fn schedule(lr: f32, steps: usize, per_epoch: usize) -> LrSchedule {
 /// final weights into `opts.out`.
 pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
     let started = Instant::now();
+    let checkpoint_path = opts.out.join(CHECKPOINT_FILE);
+    let resuming = opts.resume && checkpoint_path.exists();
+    let trained = resuming || opts.init_weights.is_some() || opts.pretrained_backbone.is_some();
+    if opts.frozen_batch_norm && !trained {
+        // a fresh network's running statistics (0 and 1) normalise nothing
+        return Err(Error::Training(
+            "--frozen-batch-norm needs trained running statistics: start from \
+             --init-weights or --pretrained-backbone"
+                .into(),
+        ));
+    }
     let dataset = BopDataset::open(&opts.data)?;
     let object = ObjectModel::from_dataset(&dataset, opts.obj_id, opts.config.keypoints.landmarks)?;
     let filter = Filter {
@@ -205,10 +228,9 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         msg: e.to_string(),
     })?;
 
-    let checkpoint_path = opts.out.join(CHECKPOINT_FILE);
     let mut adam = Adam::new(AdamConfig::default());
     let mut pretrained = None;
-    let (mut model, start) = if opts.resume && checkpoint_path.exists() {
+    let (mut model, start) = if resuming {
         let (model, step, metadata) = load_checkpoint(gpu, &checkpoint_path, &mut adam)?;
         same_settings(&metadata, opts, &checkpoint_path)?;
         (same_config(model, opts, &checkpoint_path)?, step)
@@ -228,14 +250,6 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         model.config = model.config.with_settings_of(&opts.config);
         (same_config(model, opts, path)?, 0)
     } else {
-        if opts.frozen_batch_norm && opts.pretrained_backbone.is_none() {
-            // a fresh network's running statistics (0 and 1) normalise nothing
-            return Err(Error::Training(
-                "--frozen-batch-norm needs trained running statistics: start from \
-                 --init-weights or --pretrained-backbone"
-                    .into(),
-            ));
-        }
         let model = Rope::new(gpu, &opts.config, opts.seed)?;
         if let Some(path) = &opts.pretrained_backbone {
             pretrained = Some(load_backbone(&model, path)?);
@@ -250,8 +264,10 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         ("seed".to_string(), opts.seed.to_string()),
         ("data".to_string(), opts.data.display().to_string()),
     ]);
-    for (key, value, _) in run_settings(opts) {
-        metadata.extend(value.map(|v| (key.to_string(), v)));
+    for setting in run_settings(opts) {
+        if let Some(value) = setting.value {
+            metadata.insert(setting.key.into(), value);
+        }
     }
     object.to_metadata(&mut metadata);
 
