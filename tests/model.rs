@@ -307,43 +307,34 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     .unwrap();
     assert_eq!(stopped.steps, 3);
     assert!(!parts.join(WEIGHTS_FILE).exists());
-    let other_crop = train(
-        &gpu,
-        &TrainOptions {
-            resume: true,
-            crop: None,
-            ..opts(parts.clone())
-        },
-    )
-    .unwrap_err()
-    .to_string();
-    assert!(
-        other_crop.contains("checkpoint.safetensors")
-            && other_crop.contains("trained with --crop 320x240, resumed with whole images"),
-        "{other_crop}"
-    );
-    let other_norm = train(
-        &gpu,
-        &TrainOptions {
-            resume: true,
-            frozen_batch_norm: true,
-            ..opts(parts.clone())
-        },
-    )
-    .unwrap_err()
-    .to_string();
-    assert!(
-        other_norm.contains("trained with batch statistics, resumed with --frozen-batch-norm"),
-        "{other_norm}"
-    );
-    train(
-        &gpu,
-        &TrainOptions {
-            resume: true,
-            ..opts(parts.clone())
-        },
-    )
-    .unwrap();
+    // a resume that would cut or normalise otherwise is refused
+    let resume = TrainOptions {
+        resume: true,
+        ..opts(parts.clone())
+    };
+    for (other, expected) in [
+        (
+            TrainOptions {
+                crop: None,
+                ..resume.clone()
+            },
+            "trained with --crop 320x240, resumed with whole images",
+        ),
+        (
+            TrainOptions {
+                frozen_batch_norm: true,
+                ..resume.clone()
+            },
+            "trained with batch statistics, resumed with --frozen-batch-norm",
+        ),
+    ] {
+        let e = train(&gpu, &other).unwrap_err().to_string();
+        assert!(
+            e.contains("checkpoint.safetensors") && e.contains(expected),
+            "{e}"
+        );
+    }
+    train(&gpu, &resume).unwrap();
 
     let (a, b) = (
         tensors(&whole.join(WEIGHTS_FILE)),
