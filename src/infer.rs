@@ -231,10 +231,9 @@ impl PoseSolver {
         };
         let (object, image) = self.correspondences(pixels, indices)?;
         let threshold = self.ransac.reprojection_threshold_px;
-        let mut solution =
+        let solution =
             refine_pnp_weighted(&object, &image, &weighting, camera, &start.pose, threshold)?;
-        solution.inliers = solution.inliers.iter().map(|&k| indices[k]).collect();
-        Ok(solution)
+        Ok(by_landmark(solution, indices))
     }
 
     /// The model points and pixels of the landmarks `indices`.
@@ -269,12 +268,11 @@ impl PoseSolver {
         camera: &Intrinsics,
     ) -> std::result::Result<PnpSolution, PnpError> {
         let (object, image) = self.correspondences(pixels, indices)?;
-        let mut solution = solve_pnp(&object, &image, camera, &self.ransac)?;
+        let solution = solve_pnp(&object, &image, camera, &self.ransac)?;
         if !(solution.pose.translation.z > 0.0 && solution.pose.is_finite()) {
             return Err(PnpError::BehindCamera);
         }
-        solution.inliers = solution.inliers.iter().map(|&k| indices[k]).collect();
-        Ok(solution)
+        Ok(by_landmark(solution, indices))
     }
 
     /// Filtering and PnP on one detection; `network_ms` is recorded as given.
@@ -340,6 +338,13 @@ impl PoseSolver {
 
 /// Model points and their pixels, in the order of the landmark indices.
 type Matched = (Vec<Vector3<f64>>, Vec<Vector2<f64>>);
+
+/// `solution` of the correspondences of landmarks `indices`, its inliers
+/// renamed from correspondence to landmark indices.
+fn by_landmark(mut solution: PnpSolution, indices: &[usize]) -> PnpSolution {
+    solution.inliers = solution.inliers.iter().map(|&k| indices[k]).collect();
+    solution
+}
 
 /// Head 1's entries, if any.
 fn first<T>(heads: &[Vec<T>]) -> &[T] {

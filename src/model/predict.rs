@@ -121,29 +121,30 @@ impl Rope {
         let detection = Detection {
             bbox: original,
             score: top.score,
-            landmarks: cells
-                .chunks_exact(2 * landmarks)
-                .map(|head| {
-                    head.chunks_exact(2)
-                        .map(|c| [x0 + c[0] as f64 * sx, y0 + c[1] as f64 * sy])
-                        .collect()
-                })
-                .collect(),
-            spreads: spread
-                .chunks_exact(3 * landmarks)
-                .map(|head| {
-                    head.chunks_exact(3)
-                        .map(|v| {
-                            [
-                                v[0] as f64 * sx * sx,
-                                v[1] as f64 * sx * sy,
-                                v[2] as f64 * sy * sy,
-                            ]
-                        })
-                        .collect()
-                })
-                .collect(),
+            landmarks: per_head(&cells, landmarks, |c| {
+                [x0 + c[0] as f64 * sx, y0 + c[1] as f64 * sy]
+            }),
+            spreads: per_head(&spread, landmarks, |v| {
+                [
+                    v[0] as f64 * sx * sx,
+                    v[1] as f64 * sx * sy,
+                    v[2] as f64 * sy * sy,
+                ]
+            }),
         };
         Ok(detection)
     }
+}
+
+/// Values read back for every head's `landmarks` maps, `K` per map, split by
+/// head and each map's values turned into the image's by `to_image`.
+fn per_head<const K: usize>(
+    values: &[f32],
+    landmarks: usize,
+    to_image: impl Fn(&[f32]) -> [f64; K],
+) -> Vec<Vec<[f64; K]>> {
+    values
+        .chunks_exact(K * landmarks)
+        .map(|head| head.chunks_exact(K).map(&to_image).collect())
+        .collect()
 }
