@@ -7,7 +7,7 @@ tensor (run by hand, not in CI; no dependencies):
 Stochastic weight averaging (Izmailov et al., UAI 2018): checkpoints of one
 run a few hundred steps apart, at a constant rate, bounce about one floor,
 and their mean can lie nearer it than any of them. Whether it does is
-measured, not assumed (weights/README.md, session 15: it helped at 2e-4 and
+measured, not assumed (weights/EXPERIMENTS.md, session 15: it helped at 2e-4 and
 not at 4e-5). Batch-norm running statistics are averaged like the rest;
 checkpoints this close differ little in them. The output keeps the last
 input's metadata and records the inputs under `averaged_from`.

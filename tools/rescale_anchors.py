@@ -29,7 +29,7 @@ target, both now divided by k, so in the loss's quadratic part (|error| <
 unchanged: no rescaling is exact for both). The dw rows' error is the same
 as before, and so are their moments.
 
-Measured (weights/README.md, session 22): with 80 px anchors at input scale
+Measured (weights/EXPERIMENTS.md, session 22): with 80 px anchors at input scale
 0.75 the RPN's box loss fell to 0.03-0.04, but the box head's still rose at
 the full rate, so the 0.75 detector's failure is not the anchors'.
 """

@@ -5,7 +5,7 @@
 
 Prints the mean of every loss part over windows of WINDOW steps (default
 500), then each validation. Single steps are too noisy to compare runs by
-(batches of 4 images); window means are what weights/README.md quotes.
+(batches of 4 images); window means are what weights/EXPERIMENTS.md quotes.
 The columns are the loss parts the log has (an mv1 / mv2 run has one
 keypoint head).
 
