@@ -286,6 +286,65 @@ fn eval_writes_the_report_and_one_bop_row_per_posed_image() {
 }
 
 #[test]
+fn eval_keeps_only_the_visible_fractions_asked_for() {
+    let f = fixture();
+    let data = f.out("visib-data");
+    succeeds(&[
+        "synth",
+        "--object",
+        "elbow",
+        "--out",
+        s(&data),
+        "--train",
+        "0",
+        "--test",
+        "6",
+        "--occluded",
+    ]);
+    let info = read_json(&data.join("test/000001/scene_gt_info.json"));
+    let mut fractions: Vec<f64> = info
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|gts| gts[0]["visib_fract"].as_f64().unwrap())
+        .collect();
+    fractions.sort_by(f64::total_cmp);
+    // From the lowest fraction to the middle one: some images in, some out.
+    let (low, middle) = (fractions[0], fractions[fractions.len() / 2]);
+    let expected = fractions.iter().filter(|&&v| v <= middle).count();
+    assert!(expected < fractions.len(), "{fractions:?}");
+    let range = format!("{low}-{middle}");
+    let out = f.out("visib");
+    let mut args = eval_args(&data, "1", &f.weights, &out);
+    args.extend(["--visib", &range]);
+    let stdout = succeeds(&args);
+    assert!(
+        stdout.contains(&format!("{expected} images with visib_fract {range}")),
+        "{stdout}"
+    );
+    let json = read_json(&out.join("eval.json"));
+    assert_eq!(json["images"], expected);
+    assert_eq!(json["visib_fract"], serde_json::json!([low, middle]));
+
+    // The fixture's test images are whole, so an occluded range leaves none.
+    let mut args = eval_args(&f.data, "1", &f.weights, &out);
+    args.extend(["--visib", "0.3-0.8"]);
+    fails_naming(&args, &["no images of object 1", "visib_fract 0.3-0.8"]);
+    for (range, problem) in [
+        ("0.3", "no '-' between the lowest and the highest"),
+        ("0.3-1.5", "'1.5' is not a fraction from 0 to 1"),
+        (
+            "0.8-0.3",
+            "the lowest fraction 0.8 is above the highest 0.3",
+        ),
+    ] {
+        let mut args = eval_args(&f.data, "1", &f.weights, &out);
+        args.extend(["--visib", range]);
+        fails_naming(&args, &["--visib", problem]);
+    }
+}
+
+#[test]
 fn demo_renders_and_evaluates_both_sets() {
     let f = fixture();
     let out = f.out("demo");

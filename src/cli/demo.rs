@@ -111,6 +111,7 @@ pub fn run(args: DemoArgs) -> Result<(), Box<dyn std::error::Error>> {
             split: "test",
             obj_id,
             scenes: None,
+            visib: None,
             limit: None,
             out: &out,
             overlays: args.overlays,

@@ -4,6 +4,7 @@
 
 use std::collections::BTreeSet;
 use std::fmt;
+use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -45,6 +46,11 @@ pub struct EvalArgs {
     /// Output folder: eval.json and results_bop.csv (and overlays/).
     #[arg(long, default_value = "eval_out")]
     pub out: PathBuf,
+    /// Only images whose object's visible fraction (scene_gt_info.json's
+    /// visib_fract) is in MIN-MAX, both ends included; 0.3-0.8 is the
+    /// occluded range of `synth --occluded`.
+    #[arg(long, value_name = "MIN-MAX", value_parser = parse_visib)]
+    pub visib: Option<RangeInclusive<f64>>,
     /// Only the first N images.
     #[arg(long)]
     pub limit: Option<usize>,
@@ -65,6 +71,7 @@ pub struct EvalJob<'a> {
     pub split: &'a str,
     pub obj_id: u32,
     pub scenes: Option<BTreeSet<u32>>,
+    pub visib: Option<RangeInclusive<f64>>,
     pub limit: Option<usize>,
     pub out: &'a Path,
     pub overlays: usize,
@@ -87,6 +94,8 @@ pub struct EvalOutput {
     pub variant: Variant,
     /// How the evaluated poses were found.
     pub pose_method: PoseMethod,
+    /// The visible fractions evaluated, where `--visib` chose them.
+    pub visib_fract: Option<[f64; 2]>,
     pub images: usize,
     /// Images with a detection, percent.
     pub detected_percent: f64,
@@ -125,6 +134,24 @@ pub struct MeanTimings {
     pub wall_per_image: f64,
 }
 
+/// `MIN-MAX`: two fractions, 0 <= MIN <= MAX <= 1.
+fn parse_visib(text: &str) -> Result<RangeInclusive<f64>, String> {
+    let (min, max) = text
+        .split_once('-')
+        .ok_or("no '-' between the lowest and the highest fraction (e.g. 0.3-0.8)")?;
+    let fraction = |v: &str| match v.trim().parse::<f64>() {
+        Ok(f) if (0.0..=1.0).contains(&f) => Ok(f),
+        _ => Err(format!("'{}' is not a fraction from 0 to 1", v.trim())),
+    };
+    let (min, max) = (fraction(min)?, fraction(max)?);
+    if min > max {
+        return Err(format!(
+            "the lowest fraction {min} is above the highest {max}"
+        ));
+    }
+    Ok(min..=max)
+}
+
 pub fn run(args: EvalArgs) -> AnyResult<()> {
     let gpu = rope_gpu::Gpu::shared()?;
     let mut estimator = Estimator::load(&gpu, &args.weights)?;
@@ -134,6 +161,7 @@ pub fn run(args: EvalArgs) -> AnyResult<()> {
         split: &args.split,
         obj_id: args.obj,
         scenes: args.scenes.map(|s| s.into_iter().collect()),
+        visib: args.visib,
         limit: args.limit,
         out: &args.out,
         overlays: args.overlays,
@@ -238,6 +266,7 @@ pub fn evaluate(estimator: &Estimator, job: &EvalJob) -> AnyResult<EvalOutput> {
     let filter = Filter {
         obj_id: Some(job.obj_id),
         scene_ids: job.scenes.clone(),
+        visib_fract: job.visib.clone(),
         ..Filter::default()
     };
     let split = dataset.split(job.split, &filter)?;
@@ -251,16 +280,16 @@ pub fn evaluate(estimator: &Estimator, job: &EvalJob) -> AnyResult<EvalOutput> {
     }
     targets.truncate(job.limit.unwrap_or(usize::MAX));
     if targets.is_empty() {
+        let scenes = job.scenes.as_ref().map(|_| " in the scenes asked for");
+        let visib =
+            visib_fract(job).map(|v| format!(" with {} (scene_gt_info.json)", visib_text(v)));
         return Err(format!(
-            "{}: no images of object {} in split '{}'{}",
+            "{}: no images of object {} in split '{}'{}{}",
             job.data.join(job.split).display(),
             job.obj_id,
             job.split,
-            if job.scenes.is_some() {
-                " (in the scenes asked for)"
-            } else {
-                ""
-            }
+            scenes.unwrap_or_default(),
+            visib.unwrap_or_default()
         )
         .into());
     }
@@ -365,6 +394,7 @@ pub fn evaluate(estimator: &Estimator, job: &EvalJob) -> AnyResult<EvalOutput> {
         config: estimator.model.config.name.clone(),
         variant: estimator.model.config.variant,
         pose_method: solver.method,
+        visib_fract: visib_fract(job),
         images: n,
         detected_percent: percent(detected),
         detected_iou50_percent: percent(detected_iou50),
@@ -427,6 +457,14 @@ fn record_sources(
     }
 }
 
+fn visib_fract(job: &EvalJob) -> Option<[f64; 2]> {
+    job.visib.as_ref().map(|v| [*v.start(), *v.end()])
+}
+
+fn visib_text([min, max]: [f64; 2]) -> String {
+    format!("visib_fract {min}-{max}")
+}
+
 fn add_timings(sum: &mut Timings, t: &Timings) {
     sum.network += t.network;
     sum.filter += t.filter;
@@ -453,11 +491,13 @@ impl fmt::Display for EvalOutput {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "{} / {}, object {}, {} images; weights {} ({} config, {} variant); pose {}",
+            "{} / {}, object {}, {} images{}; weights {} ({} config, {} variant); pose {}",
             self.data.display(),
             self.split,
             self.obj_id,
             self.images,
+            self.visib_fract
+                .map_or(String::new(), |v| format!(" with {}", visib_text(v))),
             self.weights.display(),
             self.config,
             format!("{:?}", self.variant).to_lowercase(),

@@ -3,6 +3,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs;
+use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
 
 use image::{GrayImage, RgbImage};
@@ -25,8 +26,9 @@ pub struct BopDataset {
 pub struct Filter {
     /// Only annotations of this object.
     pub obj_id: Option<u32>,
-    /// Only annotations at least this visible (needs scene_gt_info.json).
-    pub min_visib_fract: Option<f64>,
+    /// Only annotations whose visible fraction is in this range (needs
+    /// scene_gt_info.json; an annotation without it is dropped).
+    pub visib_fract: Option<RangeInclusive<f64>>,
     /// Only these image ids, in every scene (e.g. LINEMOD's training_range.txt).
     pub image_ids: Option<BTreeSet<u32>>,
     /// Only these scenes.
@@ -174,9 +176,9 @@ fn keep_annotations(image: &ImageRecord, filter: &Filter) -> Vec<usize> {
     {
         return Vec::new();
     }
-    let visible_enough = |a: &Annotation| match (filter.min_visib_fract, &a.info) {
+    let visible_enough = |a: &Annotation| match (&filter.visib_fract, &a.info) {
         (None, _) => true,
-        (Some(min), Some(info)) => info.visib_fract >= min,
+        (Some(range), Some(info)) => range.contains(&info.visib_fract),
         (Some(_), None) => false,
     };
     (0..image.annotations.len())

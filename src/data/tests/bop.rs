@@ -85,14 +85,30 @@ fn filters_select_annotations() {
     );
     assert_eq!(
         count(Filter {
-            min_visib_fract: Some(0.5),
+            visib_fract: Some(0.5..=1.0),
+            ..Filter::default()
+        }),
+        2
+    );
+    // Both ends count: 0.0 (object 2) and 0.6667 are in, 1.0 is out.
+    assert_eq!(
+        count(Filter {
+            visib_fract: Some(0.0..=0.7),
             ..Filter::default()
         }),
         2
     );
     assert_eq!(
         count(Filter {
-            min_visib_fract: Some(0.9),
+            visib_fract: Some(0.3..=0.8),
+            obj_id: Some(1),
+            ..Filter::default()
+        }),
+        1
+    );
+    assert_eq!(
+        count(Filter {
+            visib_fract: Some(0.9..=1.0),
             obj_id: Some(2),
             ..Filter::default()
         }),

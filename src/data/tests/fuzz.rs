@@ -67,7 +67,7 @@ fn json_readers_never_panic() {
             let _ = dataset.split(
                 "test",
                 &Filter {
-                    min_visib_fract: Some(0.5),
+                    visib_fract: Some(0.5..=1.0),
                     ..Filter::default()
                 },
             );
