@@ -85,6 +85,23 @@ fn eval_args<'a>(data: &'a Path, obj: &'a str, weights: &'a Path, out: &'a Path)
     ]
 }
 
+/// Renders the built-in elbow's BOP dataset into `out`.
+fn synth_elbow(out: &Path, train: &str, test: &str, extra: &[&str]) {
+    let mut args = vec![
+        "synth",
+        "--object",
+        "elbow",
+        "--out",
+        s(out),
+        "--train",
+        train,
+        "--test",
+        test,
+    ];
+    args.extend(extra);
+    succeeds(&args);
+}
+
 /// The shared dataset (train 4, test 3 images of the elbow) and tiny weights
 /// after one training step, made once per test run.
 fn fixture() -> &'static Fixture {
@@ -94,17 +111,7 @@ fn fixture() -> &'static Fixture {
         let _ = std::fs::remove_dir_all(&root);
         let (data, run) = (root.join("data"), root.join("run"));
         let test = TEST_IMAGES.to_string();
-        succeeds(&[
-            "synth",
-            "--object",
-            "elbow",
-            "--out",
-            s(&data),
-            "--train",
-            "4",
-            "--test",
-            &test,
-        ]);
+        synth_elbow(&data, "4", &test, &[]);
         succeeds(&[
             "train",
             "--data",
@@ -289,18 +296,7 @@ fn eval_writes_the_report_and_one_bop_row_per_posed_image() {
 fn eval_keeps_only_the_visible_fractions_asked_for() {
     let f = fixture();
     let data = f.out("visib-data");
-    succeeds(&[
-        "synth",
-        "--object",
-        "elbow",
-        "--out",
-        s(&data),
-        "--train",
-        "0",
-        "--test",
-        "6",
-        "--occluded",
-    ]);
+    synth_elbow(&data, "0", "6", &["--occluded"]);
     let info = read_json(&data.join("test/000001/scene_gt_info.json"));
     let mut fractions: Vec<f64> = info
         .as_object()
