@@ -270,6 +270,7 @@ pub fn evaluate(estimator: &Estimator, job: &EvalJob) -> AnyResult<EvalOutput> {
         ..Filter::default()
     };
     let split = dataset.split(job.split, &filter)?;
+    let visib_fract = job.visib.as_ref().map(|v| [*v.start(), *v.end()]);
     // One estimate per image (the model's top detection): against the image's
     // first instance of the object.
     let mut targets: Vec<(usize, usize)> = Vec::new();
@@ -281,8 +282,7 @@ pub fn evaluate(estimator: &Estimator, job: &EvalJob) -> AnyResult<EvalOutput> {
     targets.truncate(job.limit.unwrap_or(usize::MAX));
     if targets.is_empty() {
         let scenes = job.scenes.as_ref().map(|_| " in the scenes asked for");
-        let visib =
-            visib_fract(job).map(|v| format!(" with {} (scene_gt_info.json)", visib_text(v)));
+        let visib = visib_fract.map(|v| format!(" with {} (scene_gt_info.json)", visib_text(v)));
         return Err(format!(
             "{}: no images of object {} in split '{}'{}{}",
             job.data.join(job.split).display(),
@@ -394,7 +394,7 @@ pub fn evaluate(estimator: &Estimator, job: &EvalJob) -> AnyResult<EvalOutput> {
         config: estimator.model.config.name.clone(),
         variant: estimator.model.config.variant,
         pose_method: solver.method,
-        visib_fract: visib_fract(job),
+        visib_fract,
         images: n,
         detected_percent: percent(detected),
         detected_iou50_percent: percent(detected_iou50),
@@ -455,10 +455,6 @@ fn record_sources(
         let picked = (vectors(estimate.head1(), &kept), vectors(truth_px, &kept));
         source.record(object, camera, pose, truth, (&picked.0, &picked.1));
     }
-}
-
-fn visib_fract(job: &EvalJob) -> Option<[f64; 2]> {
-    job.visib.as_ref().map(|v| [*v.start(), *v.end()])
 }
 
 fn visib_text([min, max]: [f64; 2]) -> String {

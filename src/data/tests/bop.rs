@@ -90,7 +90,7 @@ fn filters_select_annotations() {
         }),
         2
     );
-    // Both ends count: 0.0 (object 2) and 0.6667 are in, 1.0 is out.
+    // The lower end counts too (0.0, object 2; the range above kept 1.0).
     assert_eq!(
         count(Filter {
             visib_fract: Some(0.0..=0.7),
