@@ -51,7 +51,7 @@ pub struct EvalObject {
     pub obj_id: u32,
     /// Name for the table.
     pub name: String,
-    /// Model points (vertices of `models_eval` or `models`), mm.
+    /// Model points (the vertices of `models/obj_ID.ply`), mm.
     pub model: ModelPoints,
     /// Model diameter, mm.
     pub diameter: f64,
