@@ -260,6 +260,32 @@ fn eval_writes_the_report_and_one_bop_row_per_posed_image() {
         assert!(json[key].is_number());
     }
     assert!(json["timings_ms"]["network"].as_f64().unwrap() > 0.0);
+    // Each image's error, null as a failure, gives the summary's AUC again.
+    let per_image = json["per_image"].as_array().unwrap();
+    let ids: Vec<(u64, u64)> = per_image
+        .iter()
+        .map(|e| {
+            (
+                e["scene_id"].as_u64().unwrap(),
+                e["im_id"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        ids,
+        (0..TEST_IMAGES as u64).map(|i| (1, i)).collect::<Vec<_>>()
+    );
+    let errors: Vec<f64> = per_image
+        .iter()
+        .map(|e| e["add_or_add_s_mm"].as_f64().unwrap_or(f64::INFINITY))
+        .collect();
+    let config = &json["summary"]["config"];
+    let auc = rope_gpu::eval::auc(
+        &errors,
+        config["auc_max_mm"].as_f64().unwrap(),
+        config["auc_steps"].as_u64().unwrap() as usize,
+    );
+    assert_eq!(auc, scores["auc_add_or_add_s"].as_f64().unwrap());
 
     let csv = std::fs::read_to_string(out.join("results_bop.csv")).unwrap();
     let mut lines = csv.lines();
@@ -275,6 +301,11 @@ fn eval_writes_the_report_and_one_bop_row_per_posed_image() {
     let mut ids: Vec<&str> = rows.iter().map(|r| r.split(',').nth(1).unwrap()).collect();
     ids.dedup();
     assert_eq!(ids.len(), rows.len(), "one row per image");
+    // An image has a finite error exactly when it has a pose.
+    for (image, error) in errors.iter().enumerate() {
+        let posed = ids.contains(&image.to_string().as_str());
+        assert_eq!(error.is_finite(), posed, "image {image}: {error}");
+    }
     assert!(rope_gpu::eval::read_bop_csv(&out.join("results_bop.csv")).is_ok());
     assert_eq!(std::fs::read_dir(out.join("overlays")).unwrap().count(), 1);
 

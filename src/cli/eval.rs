@@ -113,6 +113,17 @@ pub struct EvalOutput {
     pub landmark_sources: Vec<SourceScores>,
     /// Means per image; `wall_per_image` also counts image decoding.
     pub timings_ms: MeanTimings,
+    /// Each image's error, in the order evaluated: what a paired comparison of
+    /// two files resamples (tools/compare_evals.py).
+    pub per_image: Vec<ImageError>,
+}
+
+#[derive(Serialize)]
+pub struct ImageError {
+    pub scene_id: u32,
+    pub im_id: u32,
+    /// ADD(-S) of the evaluated pose, mm; null without a detection or pose.
+    pub add_or_add_s_mm: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -304,6 +315,7 @@ pub fn evaluate(estimator: &Estimator, job: &EvalJob) -> AnyResult<EvalOutput> {
     let (mut detected, mut detected_iou50, mut posed) = (0usize, 0usize, 0usize);
     let mut timings = Timings::default();
     let mut results = Vec::new();
+    let mut per_image = Vec::with_capacity(targets.len());
     let model_points: Vec<[f64; 3]> = object.model.points().iter().map(|&p| p.into()).collect();
     let corners = overlay::box_corners(&model_points);
     let bar = progress_bar(job, targets.len());
@@ -330,6 +342,12 @@ pub fn evaluate(estimator: &Estimator, job: &EvalJob) -> AnyResult<EvalOutput> {
             let pose = estimate.pose();
             let errors = object.evaluate(camera, pose.as_ref(), truth);
             main.record(&object, errors);
+            per_image.push(ImageError {
+                scene_id: record.scene_id,
+                im_id: record.im_id,
+                add_or_add_s_mm: Some(errors.add_or_add_s(object.symmetric))
+                    .filter(|e| e.is_finite()),
+            });
             add_timings(&mut timings, &estimate.timings_ms);
             if let Some(d) = &estimate.detection {
                 detected += 1;
@@ -408,6 +426,7 @@ pub fn evaluate(estimator: &Estimator, job: &EvalJob) -> AnyResult<EvalOutput> {
             total: mean(timings.total),
             wall_per_image: started.elapsed().as_secs_f64() * 1e3 / n as f64,
         },
+        per_image,
     };
     write_json(&job.out.join("eval.json"), &output)?;
     write_bop_csv(&job.out.join("results_bop.csv"), &results)?;
