@@ -160,4 +160,31 @@ impl LrSchedule {
         }
         (self.base_lr as f64 * factor) as f32
     }
+
+    /// The rates a run of `steps` steps of `per_epoch` iterations an epoch
+    /// takes, in steps: a plan reads its schedule here, since milestones in
+    /// whole epochs move with the size of the training set.
+    pub fn describe(&self, per_epoch: usize, steps: usize) -> String {
+        let rate = |step: usize| format!("{:.1e}", self.lr(step / per_epoch, step % per_epoch));
+        let mut parts = vec![if self.warmup_iters == 0 {
+            format!("{} from step 0 (no warm-up)", rate(0))
+        } else {
+            let end = self.warmup_iters;
+            format!("warm-up from {} to {} at step {end}", rate(0), rate(end))
+        }];
+        let mut epochs: Vec<usize> = self.milestones.clone();
+        epochs.sort_unstable();
+        epochs.dedup();
+        parts.extend(
+            epochs
+                .iter()
+                .map(|epoch| epoch * per_epoch)
+                .filter(|&step| step < steps)
+                .map(|step| format!("{} from step {step}", rate(step))),
+        );
+        format!(
+            "learning rate: {} (an epoch is {per_epoch} steps, the run {steps})",
+            parts.join(", ")
+        )
+    }
 }

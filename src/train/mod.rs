@@ -223,6 +223,9 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
     )?;
     let per_epoch = loader.batches_per_epoch();
     let lr = schedule(opts.lr, opts.steps, per_epoch);
+    if opts.progress {
+        eprintln!("{}", lr.describe(per_epoch, opts.steps));
+    }
     std::fs::create_dir_all(&opts.out).map_err(|e| Error::File {
         path: opts.out.clone(),
         msg: e.to_string(),
@@ -461,6 +464,29 @@ fn write_validation(log: &mut std::fs::File, step: usize, v: &Validation) -> Res
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_schedule_says_where_its_whole_epoch_milestones_fall() {
+        // 2000 images, 2 a step: the 30% / 60% / 85% milestones of a
+        // 5000-step run round to epochs 2, 3, 4; of a 2500-step run to 1, 2, 2
+        assert_eq!(
+            schedule(2e-4, 5000, 1000).describe(1000, 5000),
+            "learning rate: warm-up from 2.0e-7 to 2.0e-4 at step 999, \
+             4.0e-5 from step 2000, 8.0e-6 from step 3000, 1.6e-6 from step 4000 \
+             (an epoch is 1000 steps, the run 5000)"
+        );
+        assert_eq!(
+            schedule(2e-4, 2500, 1000).describe(1000, 2500),
+            "learning rate: warm-up from 2.0e-7 to 2.0e-4 at step 999, \
+             4.0e-5 from step 1000, 1.6e-6 from step 2000 (an epoch is 1000 steps, the run 2500)"
+        );
+        // a run shorter than an epoch reaches no milestone
+        assert_eq!(
+            schedule(1e-3, 300, 500).describe(500, 300),
+            "learning rate: warm-up from 1.0e-6 to 1.0e-3 at step 499 \
+             (an epoch is 500 steps, the run 300)"
+        );
+    }
 
     #[test]
     fn a_resumed_log_keeps_the_validation_of_its_checkpoint() {
