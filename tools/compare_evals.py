@@ -82,10 +82,10 @@ def main(argv):
             d = auc([eb[i] for i in chosen], *settings) - auc([ea[i] for i in chosen], *settings)
             differences.append(d)
             sums[k] += d
-        difference = auc(eb, *settings) - auc(ea, *settings)
-        total += difference
-        print(f"{set_a[0]} ({n} images): A {auc(ea, *settings):.2f}, B {auc(eb, *settings):.2f}, "
-              f"B - A {difference:+.2f}, {interval(differences)}")
+        auc_a, auc_b = auc(ea, *settings), auc(eb, *settings)
+        total += auc_b - auc_a
+        print(f"{set_a[0]} ({n} images): A {auc_a:.2f}, B {auc_b:.2f}, "
+              f"B - A {auc_b - auc_a:+.2f}, {interval(differences)}")
     if len(argv) > 2:
         print(f"sum: B - A {total:+.2f}, {interval(sums)}")
 
