@@ -9,7 +9,8 @@ detection or pose) it gives eval's AUC (0-100 mm, 51 thresholds) and a paired
 bootstrap: 2000 resamples of the images, the same images for both files, give
 a 95% interval for B - A. With several pairs the images of each set are
 resampled apart and the interval is also given for the sum, the score by which
-weights/README chooses files.
+weights/README chooses files. Each file's cell of weights/README's choice
+tables is printed under its pair, read from the same eval.json.
 
 Deterministic: each set's resamples are seeded by its path, so a set's
 interval does not depend on the other pairs given.
@@ -28,8 +29,20 @@ def fail(message):
     sys.exit(f"compare_evals: {message}")
 
 
+def cell(report):
+    """ADD(-S) spec / weighted pose, ADD-S, AUC ADD(-S) / ADD-S, head-1 / filtered
+    landmark error, boxes at IoU >= 0.5: a cell of weights/README's choice tables."""
+    pose = report["summary"]["average"]
+    source = {s["source"].split(" (")[0]: s for s in report["landmark_sources"]}
+    return (f"{pose['add_or_add_s']:.1f}% / {source['weighted']['add_or_add_s']:.1f}%, "
+            f"{pose['add_s']:.1f}%, {pose['auc_add_or_add_s']:.2f} / {pose['auc_add_s']:.2f}, "
+            f"{source['head 1']['mean_residual_px']:.2f} / "
+            f"{source['filtered']['mean_residual_px']:.2f} px; "
+            f"IoU >= 0.5 {report['detected_iou50_percent']:.1f}%")
+
+
 def read_eval(eval_dir):
-    """eval.json's test set, its AUC settings, and the error per (scene, image)."""
+    """eval.json's test set, its AUC settings, the error per (scene, image) and its cell."""
     path = os.path.join(eval_dir, "eval.json")
     try:
         with open(path) as f:
@@ -43,11 +56,13 @@ def read_eval(eval_dir):
         errors = {(e["scene_id"], e["im_id"]): e["add_or_add_s_mm"] for e in report["per_image"]}
         test_set = (report["data"], report["obj_id"])
         settings = (config["auc_max_mm"], config["auc_steps"])
+        summary = cell(report)
     except (KeyError, TypeError) as e:
         fail(f"{path}: not an eval report ({e!r})")
     if not errors:
         fail(f"{path}: no images")
-    return test_set, settings, {i: math.inf if e is None else e for i, e in errors.items()}
+    errors = {i: math.inf if e is None else e for i, e in errors.items()}
+    return test_set, settings, errors, summary
 
 
 def auc(errors, max_mm, steps):
@@ -71,7 +86,8 @@ def main(argv):
     sums = [0.0] * RESAMPLES
     total = 0.0
     for a, b in zip(argv[0::2], argv[1::2]):
-        (set_a, settings, by_image_a), (set_b, settings_b, by_image_b) = read_eval(a), read_eval(b)
+        (set_a, settings, by_image_a, cell_a), (set_b, settings_b, by_image_b, cell_b) = \
+            read_eval(a), read_eval(b)
         if set_a != set_b or settings != settings_b or by_image_a.keys() != by_image_b.keys():
             fail(f"{a} and {b} did not score the same images of one object the same way")
         images = sorted(by_image_a)
@@ -86,6 +102,7 @@ def main(argv):
         total += auc_b - auc_a
         print(f"{set_a[0]} ({n} images): A {auc_a:.2f}, B {auc_b:.2f}, "
               f"B - A {auc_b - auc_a:+.2f}, {interval(differences)}")
+        print(f"  A: {cell_a}\n  B: {cell_b}")
     if len(argv) > 2:
         print(f"sum: B - A {total:+.2f}, {interval(sums)}")
 
