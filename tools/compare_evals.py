@@ -31,12 +31,15 @@ def fail(message):
 
 def cell(report):
     """ADD(-S) spec / weighted pose, ADD-S, AUC ADD(-S) / ADD-S, head-1 / filtered
-    landmark error, boxes at IoU >= 0.5: a cell of weights/README's choice tables."""
+    landmark error, boxes at IoU >= 0.5: a cell of weights/README's choice tables.
+    ADD-S and the AUCs are of the pose the eval ran (named when not the spec's)."""
     pose = report["summary"]["average"]
     source = {s["source"].split(" (")[0]: s for s in report["landmark_sources"]}
-    return (f"{pose['add_or_add_s']:.1f}% / {source['weighted']['add_or_add_s']:.1f}%, "
-            f"{pose['add_s']:.1f}%, {pose['auc_add_or_add_s']:.2f} / {pose['auc_add_s']:.2f}, "
-            f"{source['head 1']['mean_residual_px']:.2f} / "
+    method = "" if report["pose_method"] == "spec" else f" (--pose {report['pose_method']})"
+    return (f"{source['filtered']['add_or_add_s']:.1f}% / "
+            f"{source['weighted']['add_or_add_s']:.1f}%, "
+            f"{pose['add_s']:.1f}%, {pose['auc_add_or_add_s']:.2f} / {pose['auc_add_s']:.2f}"
+            f"{method}, {source['head 1']['mean_residual_px']:.2f} / "
             f"{source['filtered']['mean_residual_px']:.2f} px; "
             f"IoU >= 0.5 {report['detected_iou50_percent']:.1f}%")
 
