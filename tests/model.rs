@@ -16,7 +16,7 @@ use rope_gpu::infer::Estimator;
 use rope_gpu::model::input::{prepare, NetworkInput};
 use rope_gpu::model::{ImageTargets, ObjectModel, Rope, RopeConfig, Variant};
 use rope_gpu::nn::{self, Module};
-use rope_gpu::train::{train, TrainOptions, WEIGHTS_FILE};
+use rope_gpu::train::{kept_checkpoint_file, train, TrainOptions, WEIGHTS_FILE};
 use rope_gpu::Gpu;
 
 fn temp(name: &str) -> PathBuf {
@@ -267,6 +267,7 @@ fn tiny_run(out: PathBuf) -> TrainOptions {
         seed: 3,
         lr: 1e-3,
         checkpoint_every: 100,
+        keep_checkpoints: Vec::new(),
         validate_every: 0,
         validation_images: 0,
         resume: false,
@@ -296,12 +297,17 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     let summary = train(&gpu, &opts(whole.clone())).unwrap();
     assert_eq!(summary.steps, 6);
 
+    // kept checkpoints, one of each call, leave the training as it was
+    let parts_opts = |out: PathBuf| TrainOptions {
+        keep_checkpoints: vec![2, 5],
+        ..opts(out)
+    };
     let parts = temp("parts");
     let stopped = train(
         &gpu,
         &TrainOptions {
             stop_after: Some(3),
-            ..opts(parts.clone())
+            ..parts_opts(parts.clone())
         },
     )
     .unwrap();
@@ -310,7 +316,7 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     // a resume that would cut or normalise otherwise is refused
     let resume = TrainOptions {
         resume: true,
-        ..opts(parts.clone())
+        ..parts_opts(parts.clone())
     };
     for (other, expected) in [
         (
@@ -358,6 +364,16 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
         .iter()
         .any(|(name, p)| p.value().to_vec().unwrap() != a[name].1);
     assert!(moved, "training changed no parameter");
+    for step in [2, 5] {
+        let kept = nn::load(&parts.join(kept_checkpoint_file(step))).unwrap();
+        assert_eq!(kept.metadata["step"], step.to_string());
+    }
+    let kept: Vec<_> = std::fs::read_dir(&parts)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|name| name.starts_with("checkpoint-"))
+        .collect();
+    assert_eq!(kept.len(), 2, "{kept:?}");
     let log = std::fs::read_to_string(parts.join("train_log.jsonl")).unwrap();
     let steps: Vec<u64> = log
         .lines()

@@ -42,6 +42,11 @@ pub struct TrainArgs {
     /// Write a checkpoint every this many steps (and at the end).
     #[arg(long, default_value_t = 200)]
     pub checkpoint_every: usize,
+    /// Also keep the checkpoints of these steps (comma-separated), as
+    /// checkpoint-STEP.safetensors in --out, to choose among once the run has
+    /// gone past them (`export --checkpoint` takes any of them).
+    #[arg(long, value_name = "STEPS", value_delimiter = ',')]
+    pub keep_checkpoints: Vec<usize>,
     /// Validate on the test split every this many steps (0: only at the end).
     #[arg(long, default_value_t = 500)]
     pub validate_every: usize,
@@ -120,6 +125,7 @@ pub fn run(args: TrainArgs) -> Result<(), Box<dyn std::error::Error>> {
         seed: args.seed,
         lr: args.lr,
         checkpoint_every: args.checkpoint_every,
+        keep_checkpoints: args.keep_checkpoints,
         validate_every: args.validate_every,
         validation_images: args.validation_images,
         resume: args.resume,

@@ -17,6 +17,12 @@ use crate::tensor::Tensor;
 /// The checkpoint file in a run's output folder.
 pub const CHECKPOINT_FILE: &str = "checkpoint.safetensors";
 
+/// The copy of the checkpoint of `step` that `TrainOptions::keep_checkpoints`
+/// asks for, beside [`CHECKPOINT_FILE`] (which the next save replaces).
+pub fn kept_checkpoint_file(step: usize) -> String {
+    format!("checkpoint-{step}.safetensors")
+}
+
 const STEP_KEY: &str = "step";
 const ADAM_STEPS_KEY: &str = "adam_steps";
 

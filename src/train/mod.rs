@@ -27,7 +27,9 @@ use crate::model::{ImageTargets, ObjectModel, Rope, RopeConfig};
 use crate::nn::Module;
 use crate::ops::optim::{AdamConfig, LrSchedule};
 
-pub use checkpoint::{export_weights, load_checkpoint, save_checkpoint, CHECKPOINT_FILE};
+pub use checkpoint::{
+    export_weights, kept_checkpoint_file, load_checkpoint, save_checkpoint, CHECKPOINT_FILE,
+};
 pub use validate::{validate, Validation};
 
 /// Everything a run needs.
@@ -45,6 +47,9 @@ pub struct TrainOptions {
     pub seed: u64,
     pub lr: f32,
     pub checkpoint_every: usize,
+    /// Steps whose checkpoint is also kept ([`kept_checkpoint_file`]): the
+    /// candidates a run is chosen among after it has gone past them.
+    pub keep_checkpoints: Vec<usize>,
     /// Validate every this many steps (0: only at the end).
     pub validate_every: usize,
     /// Test images used for validation.
@@ -339,8 +344,13 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         bar.inc(1);
         last = parts;
         let done = step + 1;
-        if done % opts.checkpoint_every.max(1) == 0 || done == end {
+        let keep = opts.keep_checkpoints.contains(&done);
+        if done % opts.checkpoint_every.max(1) == 0 || done == end || keep {
             save_checkpoint(&checkpoint_path, &model, &adam, done, &metadata)?;
+        }
+        if keep {
+            let kept = opts.out.join(kept_checkpoint_file(done));
+            save_checkpoint(&kept, &model, &adam, done, &metadata)?;
         }
         if let Some(split) = &validation_split {
             if opts.validate_every > 0 && done % opts.validate_every == 0 && done < opts.steps {
