@@ -377,7 +377,10 @@ impl fmt::Display for ReportSummary {
             let images: usize = self.objects.iter().map(|o| o.images).sum();
             row(f, "average", images.to_string(), average)?;
         }
-        writeln!(f, "* symmetric: ADD(-S) is ADD-S")
+        if self.objects.iter().any(|o| o.symmetric) {
+            writeln!(f, "* symmetric: ADD(-S) is ADD-S")?;
+        }
+        Ok(())
     }
 }
 
@@ -450,6 +453,7 @@ mod tests {
         let table = summary.to_string();
         assert!(table.lines().next().unwrap().starts_with("object"));
         assert!(table.contains("obj10*"));
+        assert!(table.contains("* symmetric: ADD(-S) is ADD-S"));
         assert!(table
             .lines()
             .any(|l| l.starts_with("average") && l.contains("62.50")));
@@ -468,6 +472,10 @@ mod tests {
             serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
         assert_eq!(back, report.summary());
         assert_eq!(back.objects[0].scores.add_or_add_s, 0.0);
+        assert!(
+            !back.to_string().contains("symmetric"),
+            "no symmetric object"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
         let err = report
             .write_json(Path::new("/nonexistent/dir/report.json"))
@@ -481,6 +489,8 @@ mod tests {
     fn empty_report_has_no_average() {
         let summary = Report::default().summary();
         assert!(summary.objects.is_empty() && summary.average.is_none());
-        assert!(summary.to_string().contains("object"));
+        let table = summary.to_string();
+        assert!(table.contains("object"));
+        assert!(!table.contains("symmetric"), "a legend of no object");
     }
 }
