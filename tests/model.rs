@@ -297,6 +297,25 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
     let summary = train(&gpu, &opts(whole.clone())).unwrap();
     assert_eq!(summary.steps, 6);
 
+    // a step the run never reaches cannot be kept
+    for step in [0, 7] {
+        let e = train(
+            &gpu,
+            &TrainOptions {
+                keep_checkpoints: vec![2, step],
+                ..opts(temp("keep-beyond"))
+            },
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains(&format!(
+                "--keep-checkpoints: step {step} is not one of the run's steps 1..=6"
+            )),
+            "{e}"
+        );
+    }
+
     // kept checkpoints, one of each call, leave the training as it was
     let parts_opts = |out: PathBuf| TrainOptions {
         keep_checkpoints: vec![2, 5],

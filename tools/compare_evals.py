@@ -59,13 +59,13 @@ def read_eval(eval_dir):
         errors = {(e["scene_id"], e["im_id"]): e["add_or_add_s_mm"] for e in report["per_image"]}
         test_set = (report["data"], report["obj_id"])
         settings = (config["auc_max_mm"], config["auc_steps"])
-        summary = cell(report)
+        table_cell = cell(report)
     except (KeyError, TypeError) as e:
         fail(f"{path}: not an eval report ({e!r})")
     if not errors:
         fail(f"{path}: no images")
     errors = {i: math.inf if e is None else e for i, e in errors.items()}
-    return test_set, settings, errors, summary
+    return test_set, settings, errors, table_cell
 
 
 def auc(errors, max_mm, steps):

@@ -42,9 +42,9 @@ pub struct TrainArgs {
     /// Write a checkpoint every this many steps (and at the end).
     #[arg(long, default_value_t = 200)]
     pub checkpoint_every: usize,
-    /// Also keep the checkpoints of these steps (comma-separated), as
-    /// checkpoint-STEP.safetensors in --out, to choose among once the run has
-    /// gone past them (`export --checkpoint` takes any of them).
+    /// Also keep the checkpoints of these steps (comma-separated, each from 1
+    /// to --steps), as checkpoint-STEP.safetensors in --out, to choose among
+    /// once the run has gone past them (`export --checkpoint` takes any).
     #[arg(long, value_name = "STEPS", value_delimiter = ',')]
     pub keep_checkpoints: Vec<usize>,
     /// Validate on the test split every this many steps (0: only at the end).

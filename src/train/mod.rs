@@ -186,6 +186,16 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
                 .into(),
         ));
     }
+    if let Some(step) = opts
+        .keep_checkpoints
+        .iter()
+        .find(|&&s| s == 0 || s > opts.steps)
+    {
+        return Err(Error::Training(format!(
+            "--keep-checkpoints: step {step} is not one of the run's steps 1..={}",
+            opts.steps
+        )));
+    }
     let dataset = BopDataset::open(&opts.data)?;
     let object = ObjectModel::from_dataset(&dataset, opts.obj_id, opts.config.keypoints.landmarks)?;
     let filter = Filter {
@@ -345,12 +355,14 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         last = parts;
         let done = step + 1;
         let keep = opts.keep_checkpoints.contains(&done);
-        if done % opts.checkpoint_every.max(1) == 0 || done == end || keep {
-            save_checkpoint(&checkpoint_path, &model, &adam, done, &metadata)?;
-        }
         if keep {
+            // before the checkpoint: a crash between the two resumes before
+            // this step and keeps it again, never past it without the copy
             let kept = opts.out.join(kept_checkpoint_file(done));
             save_checkpoint(&kept, &model, &adam, done, &metadata)?;
+        }
+        if done % opts.checkpoint_every.max(1) == 0 || done == end || keep {
+            save_checkpoint(&checkpoint_path, &model, &adam, done, &metadata)?;
         }
         if let Some(split) = &validation_split {
             if opts.validate_every > 0 && done % opts.validate_every == 0 && done < opts.steps {
