@@ -394,11 +394,19 @@ fn a_resumed_run_matches_an_uninterrupted_one_and_init_weights_start_from_it() {
         .collect();
     assert_eq!(kept.len(), 2, "{kept:?}");
     let log = std::fs::read_to_string(parts.join("train_log.jsonl")).unwrap();
-    let steps: Vec<u64> = log
+    let rows: Vec<serde_json::Value> = log
         .lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()?["step"].as_u64())
+        .map(|l| serde_json::from_str(l).unwrap())
         .collect();
+    let steps: Vec<u64> = rows.iter().filter_map(|r| r["step"].as_u64()).collect();
     assert_eq!(steps, (0..6).collect::<Vec<_>>());
+    for row in &rows {
+        // each step's time, and its images (2 clean + 2 OBA) over that time
+        let step_s = row["step_s"].as_f64().unwrap();
+        assert!(step_s > 0.0 && step_s.is_finite(), "{row}");
+        let images = row["images_per_s"].as_f64().unwrap() * step_s;
+        assert!((images - 4.0).abs() < 1e-9, "{row}");
+    }
 
     // --init-weights: a new run starts from the finished one's parameters
     // (lr 0 keeps them; batch norm's running statistics still move)

@@ -4,7 +4,10 @@
     python3 tools/train_log_summary.py runs/elbow13/train_log.jsonl [WINDOW [PARENT_LOG]]
 
 Prints the mean of every loss part over windows of WINDOW steps (default
-500), then each validation. Single steps are too noisy to compare runs by
+500), then each validation, then the steps' wall time (logs of session 38
+on carry it): the median and 5th-95th percentile of a step, the total,
+and the pauses in it (a step over 10x the median: a stopped run, or a
+machine busy with something else) left out of a total of their own. Single steps are too noisy to compare runs by
 (batches of 4 images); window means are what weights/EXPERIMENTS.md quotes.
 The columns are the loss parts the log has (an mv1 / mv2 run has one
 keypoint head).
@@ -67,6 +70,26 @@ def main():
     for step, v in sorted(validations.items()):
         print(f"validation at step {step}: {v['landmark_error_px']:.2f} px, "
               f"detected {100 * v['detection_rate']:.1f}% of {v['images']} images")
+    print_step_times(steps)
+
+
+def print_step_times(steps):
+    timed = {s: row["step_s"] for s, row in steps.items() if "step_s" in row}
+    if not timed:
+        print("step times: none logged (logs before session 38 have only images_per_s)")
+        return
+    ordered = sorted(timed.values())
+    median = ordered[len(ordered) // 2]
+    pauses = {s: t for s, t in sorted(timed.items()) if t > 10 * median}
+    running = [t for t in ordered if t <= 10 * median]
+
+    def percentile(p):
+        return running[round(p * (len(running) - 1))]
+
+    print(f"step times of {len(timed)} steps: median {median:.2f} s, 5th-95th percentile "
+          f"{percentile(0.05):.2f}-{percentile(0.95):.2f} s, {sum(running) / 60:.1f} min of steps"
+          + (f" and {sum(pauses.values()) / 60:.1f} min of pauses (" +
+             ", ".join(f"step {s}: {t:.0f} s" for s, t in pauses.items()) + ")" if pauses else ""))
 
 
 if __name__ == "__main__":

@@ -336,9 +336,10 @@ pub fn train(gpu: &Gpu, opts: &TrainOptions) -> Result<TrainSummary> {
         adam.step(&params, rate)?;
         params.iter().for_each(|p| p.zero_grad());
 
-        let images_per_s = batch.len() as f64 / window.elapsed().as_secs_f64();
+        let step_s = window.elapsed().as_secs_f64();
         window = Instant::now();
-        write_log(&mut log, step, epoch, rate, &parts, images_per_s)?;
+        let images_per_s = batch.len() as f64 / step_s;
+        write_log(&mut log, step, epoch, rate, &parts, step_s, images_per_s)?;
         if first.is_empty() {
             first = parts.clone();
         }
@@ -460,6 +461,7 @@ fn write_log(
     epoch: usize,
     lr: f32,
     parts: &[(String, f32)],
+    step_s: f64,
     images_per_s: f64,
 ) -> Result<()> {
     let mut line = serde_json::json!({
@@ -467,6 +469,9 @@ fn write_log(
         "epoch": epoch,
         "lr": lr,
         "loss": parts.iter().map(|p| p.1).sum::<f32>(),
+        // the step's wall time, validation and checkpoints before it included:
+        // a paused run shows as one long step
+        "step_s": step_s,
         "images_per_s": images_per_s,
     });
     for (name, v) in parts {
