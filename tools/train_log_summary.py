@@ -7,8 +7,9 @@ Prints the mean of every loss part over windows of WINDOW steps (default
 500), then each validation, then the steps' wall time (logs of session 38
 on carry it): the median and 5th-95th percentile of a step, the total,
 and the pauses in it (a step over 10x the median: a stopped run, or a
-machine busy with something else) left out of a total of their own. Single steps are too noisy to compare runs by
-(batches of 4 images); window means are what weights/EXPERIMENTS.md quotes.
+machine busy with something else) in a total of their own. Single steps
+are too noisy to compare runs by (batches of 4 images); window means are
+what weights/EXPERIMENTS.md quotes.
 The columns are the loss parts the log has (an mv1 / mv2 run has one
 keypoint head).
 
