@@ -29,12 +29,18 @@ def fail(message):
     sys.exit(f"compare_evals: {message}")
 
 
+def landmark_sources(report):
+    """eval.json's landmark sources by the name before their note: "head 1",
+    "head 2", "filtered", "weighted"."""
+    return {s["source"].split(" (")[0]: s for s in report["landmark_sources"]}
+
+
 def cell(report):
     """ADD(-S) spec / weighted pose, ADD-S, AUC ADD(-S) / ADD-S, head-1 / filtered
     landmark error, boxes at IoU >= 0.5: a cell of weights/README's choice tables.
     ADD-S and the AUCs are of the pose the eval ran (named when not the spec's)."""
     pose = report["summary"]["average"]
-    source = {s["source"].split(" (")[0]: s for s in report["landmark_sources"]}
+    source = landmark_sources(report)
     method = "" if report["pose_method"] == "spec" else f" (--pose {report['pose_method']})"
     return (f"{source['filtered']['add_or_add_s']:.1f}% / "
             f"{source['weighted']['add_or_add_s']:.1f}%, "

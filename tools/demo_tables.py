@@ -15,6 +15,8 @@ source "head 1 (all landmarks)", "filtered" its "filtered (--pose spec)".
 import json
 import sys
 
+from compare_evals import landmark_sources
+
 SIZES = (20, 100, 300)
 KINDS = ("clean", "occluded")
 
@@ -30,16 +32,9 @@ def report(folder, kind):
         sys.exit(f"{path}: not JSON ({e})")
 
 
-def residual(j, source):
-    for s in j["landmark_sources"]:
-        if s["source"].startswith(source):
-            return s["mean_residual_px"]
-    sys.exit(f"{j['data']}: no landmark source {source!r} in its report")
-
-
-def percent(value, digits):
+def percent(value):
     """A rate as the tables print it: whole numbers without decimals."""
-    return f"{value:.0f}%" if value == round(value) else f"{value:.{digits}f}%"
+    return f"{value:.0f}%" if value == round(value) else f"{value:.1f}%"
 
 
 def main():
@@ -56,12 +51,14 @@ def main():
         for kind in KINDS:
             j = reports[(f"{prefix}-{size}", kind)]
             a = j["summary"]["average"]
+            source = landmark_sources(j)
             label = "occluded (visible 30-80%)" if kind == "occluded" and size == 20 else kind
-            print(f"| {label} | {size} | {percent(j['detected_percent'], 1)} "
-                  f"({percent(j['detected_iou50_percent'], 1)}) "
+            print(f"| {label} | {size} | {percent(j['detected_percent'])} "
+                  f"({percent(j['detected_iou50_percent'])}) "
                   f"| {a['add_or_add_s']:.{digits}f}% | {a['add_s']:.{digits}f}% "
                   f"| {a['auc_add_or_add_s']:.2f} | {a['auc_add_s']:.2f} "
-                  f"| {residual(j, 'head 1'):.2f} / {residual(j, 'filtered'):.2f} |")
+                  f"| {source['head 1']['mean_residual_px']:.2f} / "
+                  f"{source['filtered']['mean_residual_px']:.2f} |")
     print()
     print("| test set | pose | ADD(-S) | ADD-S | AUC ADD(-S) | AUC ADD-S | 2D projection (5 px) | 5 cm 5 deg |")
     print("|---|---|---|---|---|---|---|---|")

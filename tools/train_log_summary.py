@@ -87,10 +87,12 @@ def print_step_times(steps):
     def percentile(p):
         return running[round(p * (len(running) - 1))]
 
-    print(f"step times of {len(timed)} steps: median {median:.2f} s, 5th-95th percentile "
-          f"{percentile(0.05):.2f}-{percentile(0.95):.2f} s, {sum(running) / 60:.1f} min of steps"
-          + (f" and {sum(pauses.values()) / 60:.1f} min of pauses (" +
-             ", ".join(f"step {s}: {t:.0f} s" for s, t in pauses.items()) + ")" if pauses else ""))
+    line = (f"step times of {len(timed)} steps: median {median:.2f} s, 5th-95th percentile "
+            f"{percentile(0.05):.2f}-{percentile(0.95):.2f} s, {sum(running) / 60:.1f} min of steps")
+    if pauses:
+        listed = ", ".join(f"step {s}: {t:.0f} s" for s, t in pauses.items())
+        line += f" and {sum(pauses.values()) / 60:.1f} min of pauses ({listed})"
+    print(line)
 
 
 if __name__ == "__main__":
