@@ -25,11 +25,15 @@ def report(folder, kind):
     path = f"{folder}/eval_{kind}/eval.json"
     try:
         with open(path) as f:
-            return json.load(f)
+            j = json.load(f)
     except OSError as e:
         sys.exit(f"{path}: cannot read ({e.strerror}); make it with rope-gpu demo --out {folder}")
     except json.JSONDecodeError as e:
         sys.exit(f"{path}: not JSON ({e})")
+    missing = {"head 1", "filtered"} - landmark_sources(j).keys()
+    if missing:
+        sys.exit(f"{path}: no landmark source {sorted(missing)[0]!r} in its report")
+    return j
 
 
 def percent(value):
